@@ -1,0 +1,256 @@
+"""Dataset folders: ``episodes/*.h5`` plus ``manifest.json``, replaced atomically.
+
+A dataset is a folder anyone can copy, with nothing in it but episode files
+and one JSON manifest (name, schema version, one entry per episode with its
+length and labels, named splits, and per-stream statistics that are merged in
+as each episode is added, so they never need a full pass over the data).
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import tempfile
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Iterator
+
+
+from . import schema
+from .errors import DatasetError
+from .reader import EpisodeReader, check_version
+from .stats import RunningStats
+from .writer import EpisodeWriter
+
+__all__ = ["Dataset", "episode_stats"]
+
+
+def episode_stats(ep: EpisodeReader) -> dict[str, RunningStats]:
+    """Statistics of every numeric stream of one episode, keyed like ``audio/pin_mic``."""
+    out: dict[str, RunningStats] = {}
+    for name in ep.audio_names:
+        out[f"audio/{name}"] = RunningStats.of(ep.audio(name).read())
+    if ep.has_robot:
+        out["robot/state"] = RunningStats.of(ep.robot.state())
+        out["robot/action"] = RunningStats.of(ep.robot.action())
+    return out
+
+
+def _write_json_atomic(path: Path, obj: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(obj, fh, indent=1, sort_keys=True)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class Dataset:
+    """A MicCheck dataset folder.
+
+    Example::
+
+        ds = Dataset.create("data/cups", name="cups")
+        with ds.new_episode(labels={"object": "glass_cup"}, audio={"pin_mic": AudioSpec()}) as w:
+            w.append_audio("pin_mic", block, t_ns)
+        for ep in ds.filter(object="glass_cup"):
+            print(ep.episode_id, ep.duration_s)
+    """
+
+    def __init__(self, root: str | Path, manifest: dict):
+        self.root = Path(root)
+        self.manifest = manifest
+
+    # ------------------------------------------------------------- create/open
+    @classmethod
+    def create(cls, root: str | Path, *, name: str | None = None, exist_ok: bool = False) -> "Dataset":
+        root = Path(root)
+        if (root / schema.MANIFEST_NAME).exists():
+            if exist_ok:
+                return cls.open(root)
+            raise DatasetError(root, schema.MANIFEST_NAME, "a dataset already exists here")
+        (root / schema.EPISODES_DIR).mkdir(parents=True, exist_ok=True)
+        manifest = {
+            "format": schema.DATASET_FORMAT,
+            "schema_version": schema.SCHEMA_VERSION,
+            "name": name or root.name,
+            "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "episodes": [],
+            "splits": {},
+            "stats": {},
+        }
+        _write_json_atomic(root / schema.MANIFEST_NAME, manifest)
+        return cls(root, manifest)
+
+    @classmethod
+    def open(cls, root: str | Path) -> "Dataset":
+        root = Path(root)
+        path = root / schema.MANIFEST_NAME
+        if not path.exists():
+            raise DatasetError(root, schema.MANIFEST_NAME, "not a MicCheck dataset (no manifest.json)")
+        try:
+            manifest = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise DatasetError(path, None, f"manifest is not valid JSON ({exc})") from None
+        if manifest.get("format") != schema.DATASET_FORMAT:
+            raise DatasetError(path, "format", f"expected {schema.DATASET_FORMAT!r}, found {manifest.get('format')!r}")
+        check_version(path, manifest.get("schema_version"))
+        for key in ("episodes", "splits", "stats"):
+            manifest.setdefault(key, [] if key == "episodes" else {})
+        return cls(root, manifest)
+
+    @staticmethod
+    def is_dataset(root: str | Path) -> bool:
+        return (Path(root) / schema.MANIFEST_NAME).exists()
+
+    @contextmanager
+    def _locked(self):
+        """Serialise manifest updates between processes (one writer at a time)."""
+        with open(self.root / ".lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                fresh = Dataset.open(self.root)
+                self.manifest = fresh.manifest
+                yield self.manifest
+                _write_json_atomic(self.root / schema.MANIFEST_NAME, self.manifest)
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+
+    # ---------------------------------------------------------------- episodes
+    @property
+    def name(self) -> str:
+        return self.manifest["name"]
+
+    @property
+    def entries(self) -> list[dict]:
+        return self.manifest["episodes"]
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def episode_path(self, entry: dict) -> Path:
+        return self.root / entry["file"]
+
+    def _next_id(self) -> str:
+        used = {e["episode_id"] for e in self.entries}
+        i = len(self.entries)
+        while f"ep_{i:06d}" in used or (self.root / schema.EPISODES_DIR / f"ep_{i:06d}{schema.EPISODE_SUFFIX}").exists() \
+                or (self.root / schema.EPISODES_DIR / f"ep_{i:06d}{schema.EPISODE_SUFFIX}{schema.PARTIAL_SUFFIX}").exists():
+            i += 1
+        return f"ep_{i:06d}"
+
+    def new_episode(self, *, episode_id: str | None = None, **writer_kwargs) -> "DatasetEpisodeWriter":
+        """An EpisodeWriter for ``episodes/<id>.h5`` that registers the episode when it closes."""
+        episode_id = episode_id or self._next_id()
+        path = self.root / schema.EPISODES_DIR / f"{episode_id}{schema.EPISODE_SUFFIX}"
+        return DatasetEpisodeWriter(self, path, episode_id=episode_id, **writer_kwargs)
+
+    def add_episode(self, path: str | Path) -> dict:
+        """Register a closed episode file that lies in ``episodes/``: manifest entry + stats merge."""
+        path = Path(path)
+        if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
+            raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
+        with EpisodeReader(path) as ep:
+            entry = {
+                "episode_id": ep.episode_id,
+                "file": f"{schema.EPISODES_DIR}/{path.name}",
+                "duration_s": round(ep.duration_s, 6),
+                "labels": ep.labels,
+                "task": ep.task,
+                "success": None if ep.success is None else bool(ep.success),
+                "recovered": bool(ep.attrs.get("recovered", False)),
+                "robot_frames": len(ep.robot) if ep.has_robot else 0,
+                "audio": {n: {"samples": ep.audio(n).n_samples, "sample_rate": ep.audio(n).sample_rate}
+                          for n in ep.audio_names},
+                "cameras": {n: {"frames": len(ep.camera(n))} for n in ep.camera_names},
+            }
+            stats = episode_stats(ep)
+        with self._locked() as m:
+            if any(e["episode_id"] == entry["episode_id"] for e in m["episodes"]):
+                raise DatasetError(self.root, "episodes", f"episode id {entry['episode_id']!r} is already registered")
+            m["episodes"].append(entry)
+            for key, s in stats.items():
+                old = m["stats"].get(key)
+                m["stats"][key] = (RunningStats.from_json(old).merge(s) if old else s).to_json()
+        return entry
+
+    def reader(self, index_or_id: int | str) -> EpisodeReader:
+        if isinstance(index_or_id, str):
+            matches = [e for e in self.entries if e["episode_id"] == index_or_id]
+            if not matches:
+                raise DatasetError(self.root, "episodes", f"no episode {index_or_id!r}")
+            return EpisodeReader(self.episode_path(matches[0]))
+        return EpisodeReader(self.episode_path(self.entries[index_or_id]))
+
+    def __iter__(self) -> Iterator[EpisodeReader]:
+        for e in self.entries:
+            yield EpisodeReader(self.episode_path(e))
+
+    def select(self, *, split: str | None = None, **labels: str) -> list[dict]:
+        """Manifest entries whose labels match every ``key=value`` (value may be a list) and split."""
+        ids = set(self.manifest["splits"][split]) if split else None
+        out = []
+        for e in self.entries:
+            if ids is not None and e["episode_id"] not in ids:
+                continue
+            ok = True
+            for k, v in labels.items():
+                allowed = v if isinstance(v, (list, tuple, set)) else [v]
+                if e["labels"].get(k) not in allowed:
+                    ok = False
+                    break
+            if ok:
+                out.append(e)
+        return out
+
+    def filter(self, *, split: str | None = None, **labels: str) -> list[EpisodeReader]:
+        return [EpisodeReader(self.episode_path(e)) for e in self.select(split=split, **labels)]
+
+    def set_split(self, name: str, episode_ids: list[str]) -> None:
+        known = {e["episode_id"] for e in self.entries}
+        unknown = sorted(set(episode_ids) - known)
+        if unknown:
+            raise DatasetError(self.root, f"splits/{name}", f"unknown episode ids {unknown[:5]}")
+        with self._locked() as m:
+            m["splits"][name] = list(episode_ids)
+
+    def stats(self, key: str) -> RunningStats:
+        """Merged statistics of a stream, e.g. ``robot/state`` or ``audio/pin_mic``."""
+        if key not in self.manifest["stats"]:
+            raise DatasetError(self.root, f"stats/{key}", "no statistics for this stream")
+        return RunningStats.from_json(self.manifest["stats"][key])
+
+    def summary(self) -> dict:
+        labels: dict[str, dict[str, int]] = {}
+        for e in self.entries:
+            for k, v in e["labels"].items():
+                labels.setdefault(k, {})
+                labels[k][v] = labels[k].get(v, 0) + 1
+        return {
+            "path": str(self.root), "name": self.name, "schema_version": self.manifest["schema_version"],
+            "episodes": len(self.entries),
+            "duration_s": round(sum(e["duration_s"] for e in self.entries), 3),
+            "labels": labels, "splits": {k: len(v) for k, v in self.manifest["splits"].items()},
+            "recovered": sum(1 for e in self.entries if e.get("recovered")),
+            "stats": {k: {"count": v["count"], "mean": v["mean"], "std": v["std"]} for k, v in self.manifest["stats"].items()},
+        }
+
+
+class DatasetEpisodeWriter(EpisodeWriter):
+    """EpisodeWriter whose ``close()`` also registers the episode in its dataset."""
+
+    def __init__(self, dataset: Dataset, path: Path, **kwargs):
+        self.dataset = dataset
+        super().__init__(path, **kwargs)
+
+    def close(self, **kwargs) -> Path:
+        was_closed = self.closed
+        path = super().close(**kwargs)
+        if not was_closed:
+            self.dataset.add_episode(path)
+        return path

@@ -1,0 +1,448 @@
+"""EpisodeReader: lazy, random-access, fork-safe reading of one episode file.
+
+The HDF5 handle is opened on first use and re-opened in every new process
+(h5py handles must not cross a fork), so a reader can be handed to DataLoader
+workers. Small per-stream tables (times, capture blocks) are read once and
+cached as numpy arrays; bulk data (PCM, frames) is read on demand.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import schema
+from .errors import EpisodeFormatError, SchemaVersionError
+
+__all__ = ["EpisodeReader", "AudioStream", "CameraStream", "RobotStream", "check_version"]
+
+
+def check_version(path, version_text) -> tuple[int, int]:
+    """Accept this major version at any minor up to ours; refuse anything else with a clear message."""
+    try:
+        major, minor = schema.parse_version(version_text)
+    except Exception:
+        raise SchemaVersionError(path, "schema_version", f"unreadable schema version {version_text!r}") from None
+    if major != schema.SCHEMA_MAJOR or minor > schema.SCHEMA_MINOR:
+        raise SchemaVersionError(
+            path, "schema_version",
+            f"file is schema {major}.{minor}; this library reads {schema.SCHEMA_MAJOR}.0 to {schema.SCHEMA_VERSION}"
+            + ("; upgrade miccheck to read it" if (major, minor) > (schema.SCHEMA_MAJOR, schema.SCHEMA_MINOR) else ""),
+        )
+    return major, minor
+
+
+def decode_jpeg(data) -> np.ndarray:
+    """JPEG bytes -> RGB uint8 (H, W, 3), decoded straight to RGB (no extra channel flip)."""
+    import cv2
+
+    buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data
+    img = cv2.imdecode(buf, cv2.IMREAD_COLOR_RGB)
+    if img is None:
+        raise ValueError("not a decodable JPEG")
+    return img
+
+
+class _Stream:
+    def __init__(self, reader: "EpisodeReader", group_path: str):
+        self._reader = reader
+        self.group_path = group_path
+
+    def _ds(self, name: str) -> h5py.Dataset:
+        return self._reader._dataset(f"{self.group_path}/{name}")
+
+    def _fail(self, field: str, problem: str) -> EpisodeFormatError:
+        return EpisodeFormatError(self._reader.path, f"{self.group_path}/{field}", problem)
+
+
+class AudioStream(_Stream):
+    """One microphone. Samples are int16 ``(samples, channels)``; times come from the block table."""
+
+    def __init__(self, reader, name):
+        super().__init__(reader, f"audio/{name}")
+        self.name = name
+        g = reader._group(self.group_path)
+        try:
+            self.sample_rate = int(g.attrs["sample_rate"])
+            self.channels = int(g.attrs["channels"])
+            self.device = json.loads(g.attrs.get("device", "{}"))
+        except Exception as exc:
+            raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
+        self.blocks = reader._read_small(f"{self.group_path}/blocks")
+        if self.blocks.dtype.names is None or set(schema.BLOCK_DTYPE.names) - set(self.blocks.dtype.names):
+            raise self._fail("blocks", "capture-block table lacks fields " + ", ".join(schema.BLOCK_DTYPE.names))
+        pcm = self._ds("pcm")
+        if pcm.dtype != np.int16 or pcm.ndim != 2:
+            raise self._fail("pcm", f"expected int16 (samples, channels), found {pcm.dtype} {pcm.shape}")
+        self.n_samples = int(pcm.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.sample_rate
+
+    @property
+    def gaps(self) -> np.ndarray:
+        """Rows of the block table flagged as overflow or gap."""
+        return self.blocks[(self.blocks["flags"] & (schema.BLOCK_OVERFLOW | schema.BLOCK_GAP)) != 0]
+
+    def read(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Samples ``[start, stop)`` as int16 ``(n, channels)``; out-of-range parts are zero-padded."""
+        stop = self.n_samples if stop is None else stop
+        n = max(0, stop - start)
+        lo, hi = max(0, start), min(self.n_samples, stop)
+        if lo == start and hi == stop:
+            return self._reader._read_slice(f"{self.group_path}/pcm", lo, hi)
+        out = np.zeros((n, self.channels), dtype=np.int16)
+        if hi > lo:
+            out[lo - start: hi - start] = self._reader._read_slice(f"{self.group_path}/pcm", lo, hi)
+        return out
+
+    def time_of(self, index) -> np.ndarray:
+        """Host time (int64 ns) of sample index/indices."""
+        return schema.sample_times_ns(self.blocks, self.sample_rate, index)
+
+    def index_at(self, t_ns) -> np.ndarray:
+        """Number of samples strictly before ``t_ns`` = index of the first sample at or after it."""
+        return schema.samples_before_ns(self.blocks, self.sample_rate, t_ns)
+
+    def slice_time(self, t0_ns: int, t1_ns: int) -> np.ndarray:
+        """Every sample with ``t0_ns <= time < t1_ns``, exact to the sample."""
+        return self.read(int(self.index_at(t0_ns)), int(self.index_at(t1_ns)))
+
+    def window_ending_at(self, t_ns: int, n_samples: int) -> np.ndarray:
+        """The ``n_samples`` samples just before ``t_ns`` (causal), zero-padded before the start."""
+        end = int(self.index_at(t_ns))
+        return self.read(end - n_samples, end)
+
+
+class CameraStream(_Stream):
+    """One camera: ``frame(i)`` decodes to RGB uint8 (H, W, 3); ``time_ns`` per frame."""
+
+    def __init__(self, reader, name):
+        super().__init__(reader, f"cameras/{name}")
+        self.name = name
+        g = reader._group(self.group_path)
+        try:
+            self.encoding = str(g.attrs["encoding"])
+            self.width = int(g.attrs["width"])
+            self.height = int(g.attrs["height"])
+            self.fps = float(g.attrs["fps"])
+        except Exception as exc:
+            raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
+        if self.encoding not in schema.CAMERA_ENCODINGS:
+            raise self._fail("attrs/encoding", f"unknown encoding {self.encoding!r}")
+        self.time_ns = reader._read_small(f"{self.group_path}/time_ns")
+        n_frames = self._ds("frames").shape[0]
+        if n_frames != len(self.time_ns):
+            raise self._fail("time_ns", f"{len(self.time_ns)} times for {n_frames} frames")
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def frame_bytes(self, i: int) -> bytes:
+        """The stored JPEG bytes of frame ``i`` (JPEG cameras only)."""
+        if self.encoding != "jpeg":
+            raise self._fail("frames", "raw camera has no JPEG bytes")
+        return self._reader._read_item(f"{self.group_path}/frames", i).tobytes()
+
+    def frame(self, i: int) -> np.ndarray:
+        """Frame ``i`` as RGB uint8 (H, W, 3)."""
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"{self._reader.path}: {self.group_path}: frame {i} of {len(self)}")
+        data = self._reader._read_item(f"{self.group_path}/frames", i)
+        if self.encoding == "raw":
+            return data
+        try:
+            return decode_jpeg(data)
+        except ValueError:
+            raise self._fail(f"frames[{i}]", "JPEG data does not decode") from None
+
+    def index_at(self, t_ns) -> np.ndarray:
+        """Index of the latest frame captured at or before ``t_ns`` (-1 when there is none)."""
+        return np.searchsorted(self.time_ns, t_ns, side="right") - 1
+
+
+class RobotStream(_Stream):
+    """Joint streams: ``state`` and ``action`` float32 (frames, joints), ``time_ns`` per frame."""
+
+    def __init__(self, reader):
+        super().__init__(reader, "robot")
+        g = reader._group("robot")
+        try:
+            self.joint_names = json.loads(g.attrs["joint_names"])
+            self.action_names = json.loads(g.attrs.get("action_names", g.attrs["joint_names"]))
+            self.state_units = str(g.attrs["state_units"])
+            self.action_units = str(g.attrs["action_units"])
+        except Exception as exc:
+            raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
+        self.time_ns = reader._read_small("robot/time_ns")
+        for key in ("state", "action"):
+            ds = self._ds(key)
+            if ds.dtype != np.float32 or ds.ndim != 2:
+                raise self._fail(key, f"expected float32 (frames, joints), found {ds.dtype} {ds.shape}")
+            if ds.shape[0] != len(self.time_ns):
+                raise self._fail(key, f"{ds.shape[0]} rows for {len(self.time_ns)} times")
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def state(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        return self._reader._read_slice("robot/state", start, len(self) if stop is None else stop)
+
+    def action(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        return self._reader._read_slice("robot/action", start, len(self) if stop is None else stop)
+
+    def index_at(self, t_ns) -> np.ndarray:
+        """Index of the latest control frame at or before ``t_ns`` (-1 when there is none)."""
+        return np.searchsorted(self.time_ns, t_ns, side="right") - 1
+
+
+@dataclass(frozen=True)
+class Event:
+    time_ns: int
+    kind: str
+    data: dict
+
+
+class EpisodeReader:
+    """Read one episode file lazily.
+
+    Example::
+
+        ep = EpisodeReader("episodes/ep_000001.h5")
+        ep.labels["object"]                        # 'glass_cup'
+        mic = ep.audio()                           # first microphone
+        pcm = mic.slice_time(t0, t1)               # int16 (n, channels), exact to the sample
+        rgb = ep.camera("front").frame(10)         # uint8 (H, W, 3)
+        ep.robot.state(0, 50)                      # float32 (50, joints)
+
+    Errors are ``EpisodeFormatError`` / ``SchemaVersionError`` naming the file and field.
+    """
+
+    def __init__(self, path: str | Path, *, allow_partial: bool = False):
+        self.path = Path(path)
+        self._handle: h5py.File | None = None
+        self._pid: int | None = None
+        self._cache: dict = {}
+        if not self.path.exists():
+            raise EpisodeFormatError(self.path, None, "no such file")
+        f = self._file
+        a = f.attrs
+        if a.get("schema") != schema.SCHEMA_NAME:
+            raise EpisodeFormatError(self.path, "schema", f"not a MicCheck episode (schema attribute {a.get('schema')!r})")
+        self.version = check_version(self.path, a.get("schema_version"))
+        try:
+            self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in a.items()}
+            self.labels: dict = json.loads(self.attrs["labels"])
+            self.episode_id = str(self.attrs["episode_id"])
+            self.control_rate_hz = float(self.attrs["control_rate_hz"])
+            self.task = str(self.attrs["task"])
+        except KeyError as exc:
+            raise EpisodeFormatError(self.path, str(exc.args[0]), "required root attribute missing") from None
+        except json.JSONDecodeError:
+            raise EpisodeFormatError(self.path, "labels", "labels attribute is not valid JSON") from None
+        if not allow_partial and not bool(self.attrs.get("complete", False)):
+            raise EpisodeFormatError(self.path, "complete", "episode was not closed (run `miccheck recover`)")
+        self.success = self.attrs.get("success")
+        self.audio_names = sorted(f["audio"].keys()) if "audio" in f else []
+        self.camera_names = sorted(f["cameras"].keys()) if "cameras" in f else []
+        self.has_robot = "robot" in f
+
+    # ------------------------------------------------------------ handle
+    @property
+    def _file(self) -> h5py.File:
+        if self._handle is None or self._pid != os.getpid():
+            # A handle inherited through fork is never used: each process opens its own.
+            try:
+                self._handle = h5py.File(self.path, "r", locking=False)
+            except OSError as exc:
+                raise EpisodeFormatError(self.path, None, f"unreadable HDF5 file ({exc})") from None
+            self._pid = os.getpid()
+        return self._handle
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_handle"] = None
+        state["_pid"] = None
+        return state
+
+    def close(self) -> None:
+        if self._handle is not None and self._pid == os.getpid():
+            self._handle.close()
+        self._handle = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _group(self, path: str) -> h5py.Group:
+        try:
+            return self._file[path]
+        except KeyError:
+            raise EpisodeFormatError(self.path, path, "missing group") from None
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, path, f"unreadable ({exc})") from None
+
+    def _dataset(self, path: str) -> h5py.Dataset:
+        ds = self._group(path)
+        if not isinstance(ds, h5py.Dataset):
+            raise EpisodeFormatError(self.path, path, "expected a dataset")
+        return ds
+
+    def _read_small(self, path: str) -> np.ndarray:
+        try:
+            return self._dataset(path)[()]
+        except EpisodeFormatError:
+            raise
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, path, f"unreadable data ({exc})") from None
+
+    def _read_slice(self, path: str, start: int, stop: int) -> np.ndarray:
+        try:
+            return self._dataset(path)[start:stop]
+        except EpisodeFormatError:
+            raise
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, path, f"unreadable data at [{start}:{stop}] ({exc})") from None
+
+    def _read_item(self, path: str, i: int):
+        try:
+            return self._dataset(path)[i]
+        except EpisodeFormatError:
+            raise
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, f"{path}[{i}]", f"unreadable data ({exc})") from None
+
+    # ----------------------------------------------------------- streams
+    def audio(self, name: str | None = None) -> AudioStream:
+        """A microphone stream (the first one when ``name`` is None)."""
+        if name is None:
+            if not self.audio_names:
+                raise EpisodeFormatError(self.path, "audio", "episode has no audio stream")
+            name = self.audio_names[0]
+        key = ("audio", name)
+        if key not in self._cache:
+            if name not in self.audio_names:
+                raise EpisodeFormatError(self.path, f"audio/{name}", "no such audio stream")
+            self._cache[key] = AudioStream(self, name)
+        return self._cache[key]
+
+    def camera(self, name: str | None = None) -> CameraStream:
+        if name is None:
+            if not self.camera_names:
+                raise EpisodeFormatError(self.path, "cameras", "episode has no camera")
+            name = self.camera_names[0]
+        key = ("camera", name)
+        if key not in self._cache:
+            if name not in self.camera_names:
+                raise EpisodeFormatError(self.path, f"cameras/{name}", "no such camera")
+            self._cache[key] = CameraStream(self, name)
+        return self._cache[key]
+
+    @property
+    def robot(self) -> RobotStream:
+        if "robot" not in self._cache:
+            if not self.has_robot:
+                raise EpisodeFormatError(self.path, "robot", "episode has no robot stream")
+            self._cache["robot"] = RobotStream(self)
+        return self._cache["robot"]
+
+    def events(self, kind: str | None = None) -> list[Event]:
+        """Time-stamped events, optionally of one kind. Schema 1.0 files have none."""
+        if "events" not in self._cache:
+            if "events" not in self._file:
+                self._cache["events"] = []  # 1.0 layout: the events stream did not exist yet
+            else:
+                times = self._read_small("events/time_ns")
+                kinds = self._read_small("events/kind")
+                datas = self._read_small("events/data")
+                if not len(times) == len(kinds) == len(datas):
+                    raise EpisodeFormatError(self.path, "events", "time_ns, kind and data lengths differ")
+                out = []
+                for t, k, d in zip(times, kinds, datas):
+                    k = k.decode() if isinstance(k, bytes) else str(k)
+                    d = d.decode() if isinstance(d, bytes) else str(d)
+                    try:
+                        out.append(Event(int(t), k, json.loads(d) if d else {}))
+                    except json.JSONDecodeError:
+                        raise EpisodeFormatError(self.path, "events/data", f"event at {int(t)} ns is not JSON") from None
+                self._cache["events"] = out
+        evs = self._cache["events"]
+        return [e for e in evs if kind is None or e.kind == kind]
+
+    # ---------------------------------------------------------- summary
+    def time_range_ns(self) -> tuple[int, int] | None:
+        """Earliest and latest time over all streams, or None for an empty episode."""
+        lo, hi = [], []
+        for name in self.audio_names:
+            a = self.audio(name)
+            if a.n_samples:
+                lo.append(int(a.time_of(0)))
+                hi.append(int(a.time_of(a.n_samples - 1)))
+        for name in self.camera_names:
+            t = self.camera(name).time_ns
+            if len(t):
+                lo.append(int(t[0]))
+                hi.append(int(t[-1]))
+        if self.has_robot and len(self.robot):
+            lo.append(int(self.robot.time_ns[0]))
+            hi.append(int(self.robot.time_ns[-1]))
+        return (min(lo), max(hi)) if lo else None
+
+    @property
+    def duration_s(self) -> float:
+        r = self.time_range_ns()
+        return 0.0 if r is None else (r[1] - r[0]) / 1e9
+
+    def summary(self) -> dict:
+        """JSON-safe description used by ``miccheck info``."""
+        out = {
+            "path": str(self.path),
+            "episode_id": self.episode_id,
+            "schema_version": str(self.attrs["schema_version"]),
+            "created_utc": str(self.attrs.get("created_utc", "")),
+            "robot_type": str(self.attrs.get("robot_type", "")),
+            "task": self.task,
+            "labels": self.labels,
+            "control_rate_hz": self.control_rate_hz,
+            "success": None if self.success is None else bool(self.success),
+            "complete": bool(self.attrs.get("complete", False)),
+            "recovered": bool(self.attrs.get("recovered", False)),
+            "duration_s": round(self.duration_s, 6),
+            "audio": {},
+            "cameras": {},
+        }
+        for name in self.audio_names:
+            a = self.audio(name)
+            g = a.gaps
+            out["audio"][name] = {
+                "sample_rate": a.sample_rate, "channels": a.channels, "samples": a.n_samples,
+                "duration_s": round(a.duration_s, 6), "blocks": int(len(a.blocks)),
+                "gaps": int(len(g)), "overflows": int(np.count_nonzero(g["flags"] & schema.BLOCK_OVERFLOW)),
+            }
+        for name in self.camera_names:
+            c = self.camera(name)
+            span = (c.time_ns[-1] - c.time_ns[0]) / 1e9 if len(c) > 1 else 0.0
+            out["cameras"][name] = {
+                "frames": len(c), "width": c.width, "height": c.height, "encoding": c.encoding,
+                "nominal_fps": c.fps, "measured_fps": round(float((len(c) - 1) / span), 3) if span > 0 else None,
+            }
+        if self.has_robot:
+            r = self.robot
+            span = (r.time_ns[-1] - r.time_ns[0]) / 1e9 if len(r) > 1 else 0.0
+            out["robot"] = {
+                "frames": len(r), "joints": r.joint_names, "state_units": r.state_units,
+                "action_units": r.action_units, "measured_rate_hz": round(float((len(r) - 1) / span), 3) if span > 0 else None,
+            }
+        evs = self.events()
+        kinds: dict[str, int] = {}
+        for e in evs:
+            kinds[e.kind] = kinds.get(e.kind, 0) + 1
+        out["events"] = kinds
+        return out

@@ -1,0 +1,170 @@
+"""Turn ``.partial`` files left by a killed recorder into valid, complete episodes.
+
+A partial file is readable up to the writer's last flush, but its streams may
+end at slightly different points (a flush writes them one after another).
+Recovery copies each stream up to its last consistent row into a new file,
+marks it ``recovered``, renames it into place atomically and only then removes
+the partial.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import schema
+from .errors import EpisodeFormatError
+
+__all__ = ["recover_partial", "recover_path", "RecoveryReport"]
+
+
+@dataclass
+class RecoveryReport:
+    partial: Path
+    episode: Path
+    kept_s: float  # recorded span kept, over all streams
+    streams: dict  # stream -> rows kept
+
+    def __str__(self) -> str:
+        parts = ", ".join(f"{k} {v}" for k, v in self.streams.items())
+        return f"recovered {self.episode} ({self.kept_s:.3f} s kept: {parts})"
+
+
+def _consistent_lengths(src: h5py.File) -> dict[str, int]:
+    """Rows to keep per stream group path, so every kept row is complete."""
+    keep: dict[str, int] = {}
+    for name in src.get("audio", {}):
+        g = src["audio"][name]
+        blocks = g["blocks"][()]
+        n_pcm = g["pcm"].shape[0]
+        ends = blocks["first_sample"].astype(np.int64) + blocks["n_samples"]
+        n_blocks = int(np.searchsorted(ends, n_pcm, side="right"))  # blocks whose samples all exist
+        keep[f"audio/{name}"] = n_blocks
+    for name in src.get("cameras", {}):
+        g = src["cameras"][name]
+        keep[f"cameras/{name}"] = min(g["frames"].shape[0], g["time_ns"].shape[0])
+    if "robot" in src:
+        g = src["robot"]
+        keep["robot"] = min(g["time_ns"].shape[0], g["state"].shape[0], g["action"].shape[0])
+    if "events" in src:
+        g = src["events"]
+        keep["events"] = min(g["time_ns"].shape[0], g["kind"].shape[0], g["data"].shape[0])
+    return keep
+
+
+def _copy_truncated(src_ds: h5py.Dataset, dst_group: h5py.Group, name: str, n: int) -> None:
+    kwargs = {"chunks": src_ds.chunks, "maxshape": src_ds.maxshape, "fletcher32": src_ds.fletcher32}
+    data = src_ds[:n]
+    dst = dst_group.create_dataset(name, shape=(n,) + src_ds.shape[1:], dtype=src_ds.dtype, **kwargs)
+    if n:
+        dst[:] = data
+    for k, v in src_ds.attrs.items():
+        dst.attrs[k] = v
+
+
+def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> RecoveryReport:
+    """Rebuild ``<name>.partial`` as ``<name>`` marked recovered; returns what was kept."""
+    partial = Path(partial)
+    if not partial.name.endswith(schema.PARTIAL_SUFFIX):
+        raise EpisodeFormatError(partial, None, f"not a partial recording (name must end in {schema.PARTIAL_SUFFIX})")
+    final = partial.with_name(partial.name[: -len(schema.PARTIAL_SUFFIX)])
+    if final.exists():
+        raise EpisodeFormatError(final, None, "a finished episode with this name already exists; not overwriting")
+    tmp = final.with_name(final.name + ".recovering")
+    try:
+        src = h5py.File(partial, "r", locking=False)
+    except OSError as exc:
+        raise EpisodeFormatError(partial, None, f"unreadable: the recorder died before its first flush ({exc})") from None
+    streams: dict[str, int] = {}
+    span = [None, None]
+
+    def see(t0, t1):
+        span[0] = t0 if span[0] is None else min(span[0], t0)
+        span[1] = t1 if span[1] is None else max(span[1], t1)
+
+    try:
+        with src, h5py.File(tmp, "w") as dst:
+            if src.attrs.get("schema") != schema.SCHEMA_NAME:
+                raise EpisodeFormatError(partial, "schema", "not a MicCheck episode")
+            keep = _consistent_lengths(src)
+            for k, v in src.attrs.items():
+                dst.attrs[k] = v
+            for top in ("audio", "cameras", "robot", "events"):
+                if top in src:
+                    dst.create_group(top)
+            for name in src.get("audio", {}):
+                g_src, g_dst = src["audio"][name], dst["audio"].create_group(name)
+                for k, v in g_src.attrs.items():
+                    g_dst.attrs[k] = v
+                nb = keep[f"audio/{name}"]
+                blocks = g_src["blocks"][:nb]
+                n_samples = int(blocks["first_sample"][-1] + blocks["n_samples"][-1]) if nb else 0
+                _copy_truncated(g_src["blocks"], g_dst, "blocks", nb)
+                _copy_truncated(g_src["pcm"], g_dst, "pcm", n_samples)
+                streams[f"audio/{name}"] = n_samples
+                if n_samples:
+                    sr = int(g_src.attrs["sample_rate"])
+                    see(int(blocks["host_time_ns"][0]), int(schema.sample_times_ns(blocks, sr, n_samples - 1)))
+            for name in src.get("cameras", {}):
+                g_src, g_dst = src["cameras"][name], dst["cameras"].create_group(name)
+                for k, v in g_src.attrs.items():
+                    g_dst.attrs[k] = v
+                n = keep[f"cameras/{name}"]
+                _copy_truncated(g_src["frames"], g_dst, "frames", n)
+                _copy_truncated(g_src["time_ns"], g_dst, "time_ns", n)
+                streams[f"cameras/{name}"] = n
+                if n:
+                    t = g_dst["time_ns"]
+                    see(int(t[0]), int(t[n - 1]))
+            for top in ("robot", "events"):
+                if top not in src:
+                    continue
+                g_src, g_dst = src[top], dst[top]
+                for k, v in g_src.attrs.items():
+                    g_dst.attrs[k] = v
+                n = keep[top]
+                for key in g_src:
+                    _copy_truncated(g_src[key], g_dst, key, n)
+                streams[top] = n
+                if top == "robot" and n:
+                    see(int(g_dst["time_ns"][0]), int(g_dst["time_ns"][n - 1]))
+            kept_s = 0.0 if span[0] is None else (span[1] - span[0]) / 1e9
+            dst.attrs["complete"] = True
+            dst.attrs["recovered"] = True
+            dst.attrs["recovery_note"] = (
+                f"rebuilt from {partial.name}; kept {kept_s:.3f} s: " + ", ".join(f"{k}={v}" for k, v in streams.items())
+            )
+    except EpisodeFormatError:
+        tmp.unlink(missing_ok=True)
+        raise
+    except Exception as exc:
+        tmp.unlink(missing_ok=True)
+        raise EpisodeFormatError(partial, None, f"cannot recover: {exc}") from None
+    os.replace(tmp, final)
+    if remove_partial:
+        partial.unlink()
+    return RecoveryReport(partial, final, kept_s, streams)
+
+
+def recover_path(path: str | Path) -> list[RecoveryReport]:
+    """Recover one ``.partial`` file, or every one in a dataset folder (and register them)."""
+    from .dataset import Dataset
+
+    path = Path(path)
+    if path.is_file():
+        partials = [path]
+        dataset_root = path.parent.parent if Dataset.is_dataset(path.parent.parent) else None
+    else:
+        root = path
+        ep_dir = root / schema.EPISODES_DIR if (root / schema.EPISODES_DIR).is_dir() else root
+        partials = sorted(ep_dir.glob("*" + schema.PARTIAL_SUFFIX))
+        dataset_root = ep_dir.parent if Dataset.is_dataset(ep_dir.parent) else None
+    reports = [recover_partial(p) for p in partials]
+    if dataset_root is not None:
+        ds = Dataset.open(dataset_root)
+        for r in reports:
+            ds.add_episode(r.episode)
+    return reports

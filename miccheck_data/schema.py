@@ -1,0 +1,107 @@
+"""MicCheck episode schema: the one place that says what an episode file holds.
+
+One HDF5 file per episode. ``docs/schema.md`` is the field-by-field reference;
+this module is its executable twin (writer, reader and validator all use it).
+
+Layout (``*`` = one group per stream, named by the user)::
+
+    /                         root attributes, see ROOT_ATTRS
+    /audio/*/pcm              int16 (samples, channels), exactly as captured
+    /audio/*/blocks           BLOCK_DTYPE (blocks,): the capture-block table
+    /cameras/*/frames         vlen uint8 (frames,) JPEG bytes, or uint8 (frames, H, W, 3) raw RGB
+    /cameras/*/time_ns        int64 (frames,)
+    /robot/time_ns            int64 (frames,)
+    /robot/state              float32 (frames, joints)
+    /robot/action             float32 (frames, action_dims)
+    /events/time_ns           int64 (events,)
+    /events/kind              utf-8 str (events,)
+    /events/data              utf-8 JSON object (events,)
+
+All times are int64 nanoseconds on one host monotonic clock. An audio sample's
+time comes from its capture block: ``t = host_time_ns + (i - first_sample) * 1e9 // sample_rate``
+in integer arithmetic, so no float error accumulates over long recordings.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SCHEMA_NAME = "miccheck.episode"
+SCHEMA_MAJOR = 1
+SCHEMA_MINOR = 1
+SCHEMA_VERSION = f"{SCHEMA_MAJOR}.{SCHEMA_MINOR}"
+
+DATASET_FORMAT = "miccheck.dataset"
+MANIFEST_NAME = "manifest.json"
+EPISODES_DIR = "episodes"
+EPISODE_SUFFIX = ".h5"
+PARTIAL_SUFFIX = ".partial"
+
+# Capture-block table: one row per block handed over by the audio driver.
+BLOCK_DTYPE = np.dtype(
+    [
+        ("first_sample", "<i8"),  # index of the block's first sample in pcm
+        ("host_time_ns", "<i8"),  # host monotonic time of that first sample
+        ("n_samples", "<i4"),  # samples in the block
+        ("flags", "u1"),  # BLOCK_* bits below
+    ]
+)
+BLOCK_OVERFLOW = 1  # the driver reported an input overflow: samples were lost before this block
+BLOCK_GAP = 2  # the recorder saw a time jump before this block: samples are missing
+
+# Label keys every episode carries (empty string when not applicable).
+REQUIRED_LABELS = ("object", "interaction", "condition")
+
+# Root attributes: name -> (python type, required).
+ROOT_ATTRS = {
+    "schema": (str, True),
+    "schema_version": (str, True),
+    "episode_id": (str, True),
+    "created_utc": (str, True),  # ISO 8601, UTC
+    "robot_type": (str, True),
+    "control_rate_hz": (float, True),
+    "task": (str, True),
+    "labels": (str, True),  # JSON object of str -> str
+    "notes": (str, True),
+    "complete": (bool, True),  # False while recording (.partial), True once closed
+    "recovered": (bool, True),  # True when `miccheck recover` rebuilt it from a .partial
+    "writer": (str, True),  # library and version that wrote the file
+    "success": (bool, False),  # absent = unknown
+    "recovery_note": (str, False),
+}
+
+CAMERA_ENCODINGS = ("jpeg", "raw")
+
+
+
+def parse_version(text: str) -> tuple[int, int]:
+    """'1.1' -> (1, 1); raises ValueError for anything else."""
+    major, minor = str(text).split(".")
+    return int(major), int(minor)
+
+
+def sample_times_ns(blocks: np.ndarray, sample_rate: int, index: np.ndarray) -> np.ndarray:
+    """Host times (int64 ns) of the given sample indices, from the capture-block table."""
+    index = np.asarray(index, dtype=np.int64)
+    b = np.searchsorted(blocks["first_sample"], index, side="right") - 1
+    b = np.clip(b, 0, len(blocks) - 1)
+    offset = index - blocks["first_sample"][b]
+    return blocks["host_time_ns"][b] + (offset * 1_000_000_000) // int(sample_rate)
+
+
+def samples_before_ns(blocks: np.ndarray, sample_rate: int, t_ns: np.ndarray) -> np.ndarray:
+    """Number of samples whose time is strictly before ``t_ns`` (vectorised, exact).
+
+    Sample j of a block has time ``t0 + floor(j * 1e9 / sr)``; it is before ``t``
+    exactly when ``j < (t - t0) * sr / 1e9``, so the count is a ceiling division.
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    if len(blocks) == 0:
+        return np.zeros_like(t_ns)
+    b = np.searchsorted(blocks["host_time_ns"], t_ns, side="left") - 1
+    before_all = b < 0
+    b = np.clip(b, 0, len(blocks) - 1)
+    dt = t_ns - blocks["host_time_ns"][b]
+    count = -((-dt * int(sample_rate)) // 1_000_000_000)
+    count = np.clip(count, 0, blocks["n_samples"][b].astype(np.int64))
+    out = blocks["first_sample"][b] + count
+    return np.where(before_all, 0, out)

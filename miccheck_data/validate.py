@@ -1,0 +1,315 @@
+"""Validation: every problem in an episode file or dataset, one line each.
+
+``validate_episode`` never raises for bad input: it returns ``Problem`` rows
+naming file, field and problem, so ``miccheck validate`` can list them all.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import schema
+from .errors import MicCheckError
+from .reader import decode_jpeg
+
+__all__ = ["Problem", "validate_episode", "validate_path"]
+
+RATE_TOLERANCE = 0.02  # block-table rate may differ from the nominal rate by 2% (clock drift is far smaller)
+
+
+@dataclass(frozen=True)
+class Problem:
+    file: str
+    field: str
+    problem: str
+
+    def __str__(self) -> str:
+        return f"{self.file}: {self.field}: {self.problem}"
+
+    def to_json(self) -> dict:
+        return {"file": self.file, "field": self.field, "problem": self.problem}
+
+
+class _Checker:
+    def __init__(self, path: Path):
+        self.path = path
+        self.problems: list[Problem] = []
+
+    def add(self, field: str, problem: str) -> None:
+        self.problems.append(Problem(str(self.path), field, problem))
+
+    def read(self, f: h5py.File, name: str):
+        """Read a whole dataset, or record why it cannot be read (None)."""
+        if name not in f:
+            self.add(name, "missing")
+            return None
+        obj = f[name]
+        if not isinstance(obj, h5py.Dataset):
+            self.add(name, "expected a dataset")
+            return None
+        try:
+            return obj[()]
+        except Exception as exc:  # checksum mismatch, truncated chunk ...
+            self.add(name, f"unreadable data ({_short(exc)})")
+            return None
+
+    def times(self, name: str, t) -> None:
+        if t is None:
+            return
+        if t.dtype != np.int64:
+            self.add(name, f"expected int64 nanoseconds, found {t.dtype}")
+        elif len(t) > 1 and np.any(np.diff(t) < 0):
+            i = int(np.argmax(np.diff(t) < 0)) + 1
+            self.add(name, f"time goes backwards at index {i}")
+
+
+def _short(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return text[:160]
+
+
+def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Problem]:
+    path = Path(path)
+    c = _Checker(path)
+    if not path.exists():
+        c.add("file", "no such file")
+        return c.problems
+    try:
+        f = h5py.File(path, "r", locking=False)
+    except Exception as exc:
+        c.add("file", f"not a readable HDF5 file, truncated or corrupt ({_short(exc)})")
+        return c.problems
+    try:
+        with f:
+            _check_root(c, f)
+            if c.problems and c.problems[0].field in ("schema", "schema_version"):
+                return c.problems
+            for name in _keys(c, f, "audio"):
+                _check_audio(c, f, f"audio/{name}")
+            for name in _keys(c, f, "cameras"):
+                _check_camera(c, f, f"cameras/{name}", decode_frames)
+            if "robot" in f:
+                _check_robot(c, f)
+            if "events" in f:
+                _check_events(c, f)
+            elif f.attrs.get("schema_version") == schema.SCHEMA_VERSION:
+                c.add("events", "missing (required since schema 1.1)")
+    except Exception as exc:  # anything h5py throws on a damaged file
+        c.add("file", f"damaged HDF5 structure ({_short(exc)})")
+    return c.problems
+
+
+def _keys(c: _Checker, f: h5py.File, group: str) -> list[str]:
+    if group not in f:
+        c.add(group, "missing group")
+        return []
+    try:
+        return sorted(f[group].keys())
+    except Exception as exc:
+        c.add(group, f"unreadable group ({_short(exc)})")
+        return []
+
+
+def _check_root(c: _Checker, f: h5py.File) -> None:
+    a = f.attrs
+    name = a.get("schema")
+    if name != schema.SCHEMA_NAME:
+        c.add("schema", f"not a MicCheck episode (schema attribute {name!r})")
+        return
+    version = a.get("schema_version")
+    try:
+        major, minor = schema.parse_version(version)
+    except Exception:
+        c.add("schema_version", f"unreadable schema version {version!r}")
+        return
+    if major != schema.SCHEMA_MAJOR or minor > schema.SCHEMA_MINOR:
+        c.add("schema_version", f"file is schema {major}.{minor}; this library reads {schema.SCHEMA_MAJOR}.0 to {schema.SCHEMA_VERSION}")
+        return
+    for key, (typ, required) in schema.ROOT_ATTRS.items():
+        if key not in a:
+            if required:
+                c.add(key, "required root attribute missing")
+            continue
+        v = a[key]
+        v = v.item() if hasattr(v, "item") else v
+        ok = isinstance(v, (bool, np.bool_)) if typ is bool else isinstance(v, (int, float)) if typ is float else isinstance(v, str)
+        if not ok:
+            c.add(key, f"expected {typ.__name__}, found {type(v).__name__}")
+    if "labels" in a:
+        try:
+            labels = json.loads(a["labels"])
+            if not isinstance(labels, dict):
+                raise ValueError
+            missing = [k for k in schema.REQUIRED_LABELS if k not in labels]
+            if missing:
+                c.add("labels", f"missing label keys {missing}")
+        except Exception:
+            c.add("labels", "not a JSON object")
+    if "control_rate_hz" in a:
+        rate = float(a["control_rate_hz"])
+        if not np.isfinite(rate) or rate <= 0:
+            c.add("control_rate_hz", f"must be a positive number, found {rate}")
+    if a.get("complete") is not None and not bool(a.get("complete")):
+        c.add("complete", "episode was never closed (a .partial from a stopped recorder? run `miccheck recover`)")
+
+
+def _check_audio(c: _Checker, f: h5py.File, g: str) -> None:
+    grp = f[g]
+    try:
+        sr = int(grp.attrs["sample_rate"])
+        channels = int(grp.attrs["channels"])
+    except Exception:
+        c.add(f"{g}/attrs", "sample_rate and channels attributes required")
+        return
+    if sr <= 0:
+        c.add(f"{g}/attrs/sample_rate", f"must be positive, found {sr}")
+        return
+    if "pcm" in grp and isinstance(grp["pcm"], h5py.Dataset):
+        ds = grp["pcm"]
+        if ds.dtype != np.int16:
+            c.add(f"{g}/pcm", f"expected int16 samples, found {ds.dtype}")
+        if ds.ndim != 2 or ds.shape[1] != channels:
+            c.add(f"{g}/pcm", f"expected shape (samples, {channels}), found {ds.shape}")
+    pcm = c.read(f, f"{g}/pcm")
+    blocks = c.read(f, f"{g}/blocks")
+    if pcm is None or blocks is None:
+        return
+    if blocks.dtype.names is None or set(schema.BLOCK_DTYPE.names) - set(blocks.dtype.names):
+        c.add(f"{g}/blocks", f"expected fields {schema.BLOCK_DTYPE.names}, found {blocks.dtype}")
+        return
+    first = blocks["first_sample"].astype(np.int64)
+    n = blocks["n_samples"].astype(np.int64)
+    t = blocks["host_time_ns"].astype(np.int64)
+    if len(blocks) == 0:
+        if len(pcm):
+            c.add(f"{g}/blocks", f"{len(pcm)} samples but an empty capture-block table")
+        return
+    if first[0] != 0 or np.any(first[1:] != first[:-1] + n[:-1]) or np.any(n < 0):
+        c.add(f"{g}/blocks", "first_sample column is not contiguous (blocks overlap or skip samples)")
+    if first[-1] + n[-1] != len(pcm):
+        c.add(f"{g}/blocks", f"blocks cover {first[-1] + n[-1]} samples but pcm holds {len(pcm)}")
+    if np.any(np.diff(t) < 0):
+        c.add(f"{g}/blocks/host_time_ns", f"time goes backwards at block {int(np.argmax(np.diff(t) < 0)) + 1}")
+        return
+    # Rate implied by the table, over transitions into blocks without a gap flag.
+    clean = (blocks["flags"][1:] & (schema.BLOCK_OVERFLOW | schema.BLOCK_GAP)) == 0
+    dt = np.diff(t)[clean].sum()
+    samples = n[:-1][clean].sum()
+    if samples >= sr // 2 and dt > 0:  # need ~0.5 s of clean blocks for a meaningful estimate
+        implied = samples * 1e9 / dt
+        if abs(implied / sr - 1.0) > RATE_TOLERANCE:
+            c.add(f"{g}/attrs/sample_rate",
+                  f"sample rate {sr} Hz disagrees with the capture-block table ({implied:.0f} Hz implied)")
+
+
+def _check_camera(c: _Checker, f: h5py.File, g: str, decode: bool) -> None:
+    grp = f[g]
+    enc = grp.attrs.get("encoding")
+    try:
+        w, h = int(grp.attrs["width"]), int(grp.attrs["height"])
+    except Exception:
+        c.add(f"{g}/attrs", "width and height attributes required")
+        return
+    if enc not in schema.CAMERA_ENCODINGS:
+        c.add(f"{g}/attrs/encoding", f"unknown encoding {enc!r}")
+        return
+    t = c.read(f, f"{g}/time_ns")
+    c.times(f"{g}/time_ns", t)
+    if "frames" not in grp:
+        c.add(f"{g}/frames", "missing")
+        return
+    ds = grp["frames"]
+    if t is not None and ds.shape[0] != len(t):
+        c.add(f"{g}/time_ns", f"{len(t)} times for {ds.shape[0]} frames")
+    if enc == "raw":
+        if ds.dtype != np.uint8 or ds.shape[1:] != (h, w, 3):
+            c.add(f"{g}/frames", f"expected uint8 (frames, {h}, {w}, 3), found {ds.dtype} {ds.shape}")
+        return
+    if ds.dtype.kind != "O":
+        c.add(f"{g}/frames", f"expected variable-length JPEG bytes, found {ds.dtype}")
+        return
+    if not decode:
+        return
+    for i in range(ds.shape[0]):
+        try:
+            img = decode_jpeg(ds[i])
+        except Exception:
+            c.add(f"{g}/frames[{i}]", "JPEG data does not decode")
+            continue
+        if img.shape != (h, w, 3):
+            c.add(f"{g}/frames[{i}]", f"decodes to {img.shape}, attributes say ({h}, {w}, 3)")
+
+
+def _check_robot(c: _Checker, f: h5py.File) -> None:
+    grp = f["robot"]
+    try:
+        names = json.loads(grp.attrs["joint_names"])
+        action_names = json.loads(grp.attrs.get("action_names", grp.attrs["joint_names"]))
+    except Exception:
+        c.add("robot/attrs/joint_names", "missing or not a JSON list")
+        return
+    t = c.read(f, "robot/time_ns")
+    c.times("robot/time_ns", t)
+    for key, dims in (("state", len(names)), ("action", len(action_names))):
+        x = c.read(f, f"robot/{key}")
+        if x is None:
+            continue
+        if x.dtype != np.float32:
+            c.add(f"robot/{key}", f"expected float32, found {x.dtype}")
+        if x.ndim != 2 or x.shape[1] != dims:
+            c.add(f"robot/{key}", f"expected shape (frames, {dims}), found {x.shape}")
+            continue
+        if t is not None and len(x) != len(t):
+            c.add(f"robot/{key}", f"{len(x)} rows for {len(t)} times")
+        if x.dtype.kind == "f" and not np.all(np.isfinite(x)):
+            bad = np.argwhere(~np.isfinite(x))[0]
+            c.add(f"robot/{key}", f"NaN or inf at frame {int(bad[0])}, joint {names[int(bad[1])] if key == 'state' else int(bad[1])}")
+
+
+def _check_events(c: _Checker, f: h5py.File) -> None:
+    t = c.read(f, "events/time_ns")
+    kinds = c.read(f, "events/kind")
+    data = c.read(f, "events/data")
+    if t is None or kinds is None or data is None:
+        return
+    if not len(t) == len(kinds) == len(data):
+        c.add("events", f"time_ns, kind and data lengths differ ({len(t)}, {len(kinds)}, {len(data)})")
+        return
+    for i, d in enumerate(data):
+        try:
+            json.loads(d)
+        except Exception:
+            c.add(f"events/data[{i}]", "not JSON")
+
+
+def validate_path(path: str | Path, *, decode_frames: bool = True) -> list[Problem]:
+    """Validate an episode file or a whole dataset folder (manifest and every episode)."""
+    from .dataset import Dataset
+
+    path = Path(path)
+    if path.is_dir():
+        problems: list[Problem] = []
+        try:
+            ds = Dataset.open(path)
+        except MicCheckError as exc:
+            return [Problem(exc.path or str(path), exc.field or "manifest", exc.problem)]
+        listed = set()
+        for e in ds.entries:
+            p = ds.episode_path(e)
+            listed.add(p.name)
+            if not p.exists():
+                problems.append(Problem(str(p), "file", f"listed in the manifest as {e['episode_id']} but missing"))
+                continue
+            problems += validate_episode(p, decode_frames=decode_frames)
+        ep_dir = path / schema.EPISODES_DIR
+        for p in sorted(ep_dir.glob("*")):
+            if p.name.endswith(schema.PARTIAL_SUFFIX):
+                problems.append(Problem(str(p), "file", "unfinished recording (run `miccheck recover`)"))
+            elif p.suffix == schema.EPISODE_SUFFIX and p.name not in listed:
+                problems.append(Problem(str(p), "file", "episode file not listed in the manifest"))
+        return problems
+    return validate_episode(path, decode_frames=decode_frames)

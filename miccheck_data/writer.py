@@ -1,0 +1,439 @@
+"""EpisodeWriter: streams append at their own rates into one crash-safe HDF5 file.
+
+Why the file survives ``kill -9``: HDF5 leaves an unreadable file when a process
+dies with dirty metadata in memory. The writer therefore creates the whole
+layout (every group, dataset and attribute) and flushes before the first
+sample, then buffers appends in memory and writes + flushes them about once a
+second. A killed writer leaves ``<name>.partial`` readable up to its last
+flush; ``miccheck recover`` turns that into a valid episode.
+"""
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from . import schema
+from .errors import WriterError
+
+__all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
+
+
+@dataclass(frozen=True)
+class AudioSpec:
+    """One microphone: int16 PCM at ``sample_rate`` Hz with ``channels`` channels."""
+
+    sample_rate: int = 48_000
+    channels: int = 1
+    device: dict = field(default_factory=dict)  # name, index, host API, latency ...
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """One RGB camera. ``encoding`` is "jpeg" (default, compact) or "raw" (lossless uint8)."""
+
+    width: int = 640
+    height: int = 480
+    fps: float = 30.0
+    encoding: str = "jpeg"
+    jpeg_quality: int = 90
+    device: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Joint streams: observation state and commanded action, one row per control frame."""
+
+    joint_names: tuple = ()
+    state_units: str = "deg"
+    action_names: tuple | None = None  # defaults to joint_names
+    action_units: str | None = None  # defaults to state_units
+
+
+def _utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _library_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return f"miccheck {version('miccheck')}"
+    except Exception:  # not installed as a distribution (source checkout)
+        return "miccheck (source)"
+
+
+def encode_jpeg(image_rgb: np.ndarray, quality: int = 90) -> bytes:
+    """RGB uint8 (H, W, 3) -> JPEG bytes (OpenCV, which releases the GIL while encoding)."""
+    import cv2
+
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    )
+    if not ok:
+        raise WriterError(None, "frame", "OpenCV failed to encode a JPEG")
+    return buf.tobytes()
+
+
+class EpisodeWriter:
+    """Write one episode. Use as a context manager; see ``docs/schema.md`` for the layout.
+
+    Example::
+
+        with EpisodeWriter("ep.h5", labels={"object": "glass_cup"},
+                           audio={"pin_mic": AudioSpec(48_000, 1)},
+                           cameras={"front": CameraSpec(640, 480, 30.0)},
+                           robot=RobotSpec(joint_names=("j1", "j2"))) as w:
+            w.append_audio("pin_mic", pcm_block, host_time_ns)   # int16 (n, channels)
+            w.append_frame("front", rgb, time_ns)                # uint8 (H, W, 3)
+            w.append_robot(time_ns, state, action)               # float32 (joints,)
+            w.add_event(time_ns, "contact_on")
+
+    The file is ``ep.h5.partial`` until ``close()``, which writes the final
+    attributes and renames it atomically to ``ep.h5``. An exception inside the
+    ``with`` block still closes the episode (nothing recorded is lost) and notes
+    the error; call ``discard()`` to drop an episode instead.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        episode_id: str | None = None,
+        task: str = "",
+        robot_type: str = "so101",
+        control_rate_hz: float = 50.0,
+        labels: dict[str, str] | None = None,
+        notes: str = "",
+        audio: dict[str, AudioSpec] | None = None,
+        cameras: dict[str, CameraSpec] | None = None,
+        robot: RobotSpec | None = None,
+        flush_interval_s: float = 1.0,
+        fsync: bool = False,
+        encoder_threads: int = 2,
+    ):
+        self.path = Path(path)
+        self.partial_path = self.path.with_name(self.path.name + schema.PARTIAL_SUFFIX)
+        if self.path.exists():
+            raise WriterError(self.path, None, "episode file already exists; refusing to overwrite")
+        labels = {k: str(v) for k, v in (labels or {}).items()}
+        for key in schema.REQUIRED_LABELS:
+            labels.setdefault(key, "")
+        self.labels = labels
+        self.episode_id = episode_id or uuid.uuid4().hex[:12]
+        self.flush_interval_s = float(flush_interval_s)
+        self.fsync = bool(fsync)
+        self.success: bool | None = None
+        self.notes = notes
+        self._audio = dict(audio or {})
+        self._cameras = dict(cameras or {})
+        self._robot = robot
+        self._lock = threading.Lock()  # streams may be fed from several threads
+        self._closed = False
+        self._last_flush = time.monotonic()
+
+        # In-memory buffers, drained at each flush.
+        self._audio_buf: dict[str, list] = {n: [] for n in self._audio}
+        self._audio_count: dict[str, int] = {n: 0 for n in self._audio}
+        self._frame_buf: dict[str, list] = {n: [] for n in self._cameras}
+        self._frame_last_t: dict[str, int] = {}
+        self._robot_buf: list = []
+        self._robot_last_t: int | None = None
+        self._event_buf: list = []
+        self._encoder = ThreadPoolExecutor(max(1, encoder_threads)) if any(
+            c.encoding == "jpeg" for c in self._cameras.values()
+        ) else None
+
+        self.partial_path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._create_layout(task, robot_type, control_rate_hz)
+        except WriterError:
+            raise
+        except Exception as exc:
+            raise WriterError(self.partial_path, None, f"cannot create episode file: {exc}") from exc
+
+    # ------------------------------------------------------------------ layout
+    def _create_layout(self, task: str, robot_type: str, control_rate_hz: float) -> None:
+        f = self._file = h5py.File(self.partial_path, "w")
+        a = f.attrs
+        a["schema"] = schema.SCHEMA_NAME
+        a["schema_version"] = schema.SCHEMA_VERSION
+        a["episode_id"] = self.episode_id
+        a["created_utc"] = _utc_now()
+        a["robot_type"] = robot_type
+        a["control_rate_hz"] = float(control_rate_hz)
+        a["task"] = task
+        a["labels"] = json.dumps(self.labels, sort_keys=True)
+        a["notes"] = self.notes
+        a["complete"] = False
+        a["recovered"] = False
+        a["writer"] = _library_version()
+
+        audio = f.create_group("audio")
+        for name, spec in self._audio.items():
+            if spec.channels < 1 or spec.sample_rate <= 0:
+                raise WriterError(self.partial_path, f"audio/{name}", "sample_rate and channels must be positive")
+            g = audio.create_group(name)
+            # ~0.1 s chunks: small enough for cheap random access, large enough for throughput.
+            chunk = max(1024, spec.sample_rate // 10)
+            g.create_dataset("pcm", shape=(0, spec.channels), maxshape=(None, spec.channels),
+                             dtype="<i2", chunks=(chunk, spec.channels), fletcher32=True)
+            g.create_dataset("blocks", shape=(0,), maxshape=(None,), dtype=schema.BLOCK_DTYPE, chunks=(1024,), fletcher32=True)
+            g.attrs["sample_rate"] = int(spec.sample_rate)
+            g.attrs["channels"] = int(spec.channels)
+            g.attrs["device"] = json.dumps(spec.device, sort_keys=True, default=str)
+
+        cams = f.create_group("cameras")
+        for name, spec in self._cameras.items():
+            if spec.encoding not in schema.CAMERA_ENCODINGS:
+                raise WriterError(self.partial_path, f"cameras/{name}", f"unknown encoding {spec.encoding!r}")
+            g = cams.create_group(name)
+            if spec.encoding == "jpeg":
+                g.create_dataset("frames", shape=(0,), maxshape=(None,), dtype=h5py.vlen_dtype(np.uint8), chunks=(64,))
+            else:
+                g.create_dataset("frames", shape=(0, spec.height, spec.width, 3),
+                                 maxshape=(None, spec.height, spec.width, 3), dtype="u1",
+                                 chunks=(1, spec.height, spec.width, 3))
+            g.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(1024,), fletcher32=True)
+            for key in ("width", "height"):
+                g.attrs[key] = int(getattr(spec, key))
+            g.attrs["fps"] = float(spec.fps)
+            g.attrs["encoding"] = spec.encoding
+            g.attrs["pixel_format"] = "rgb24"
+            g.attrs["jpeg_quality"] = int(spec.jpeg_quality)
+            g.attrs["device"] = json.dumps(spec.device, sort_keys=True, default=str)
+
+        if self._robot is not None:
+            r = self._robot
+            names = tuple(r.joint_names)
+            action_names = tuple(r.action_names) if r.action_names is not None else names
+            if not names:
+                raise WriterError(self.partial_path, "robot", "joint_names must not be empty")
+            g = f.create_group("robot")
+            g.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(1024,), fletcher32=True)
+            g.create_dataset("state", shape=(0, len(names)), maxshape=(None, len(names)), dtype="<f4",
+                             chunks=(1024, len(names)), fletcher32=True)
+            g.create_dataset("action", shape=(0, len(action_names)), maxshape=(None, len(action_names)),
+                             dtype="<f4", chunks=(1024, len(action_names)), fletcher32=True)
+            g.attrs["joint_names"] = json.dumps(list(names))
+            g.attrs["action_names"] = json.dumps(list(action_names))
+            g.attrs["state_units"] = r.state_units
+            g.attrs["action_units"] = r.action_units or r.state_units
+            self._robot_dims = (len(names), len(action_names))
+
+        ev = f.create_group("events")
+        str_dt = h5py.string_dtype("utf-8")
+        ev.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(256,))
+        ev.create_dataset("kind", shape=(0,), maxshape=(None,), dtype=str_dt, chunks=(256,))
+        ev.create_dataset("data", shape=(0,), maxshape=(None,), dtype=str_dt, chunks=(256,))
+        self._sync_to_disk()
+
+    # ----------------------------------------------------------------- appends
+    def _check_open(self) -> None:
+        if self._closed:
+            raise WriterError(self.path, None, "writer is closed")
+
+    def append_audio(self, name: str, pcm: np.ndarray, host_time_ns: int, flags: int = 0) -> None:
+        """Append one capture block: int16 ``(n, channels)`` (or ``(n,)`` for mono),
+        ``host_time_ns`` = host monotonic time of its first sample, ``flags`` = BLOCK_* bits."""
+        self._check_open()
+        spec = self._audio.get(name)
+        if spec is None:
+            raise WriterError(self.path, f"audio/{name}", "no such audio stream was declared")
+        pcm = np.asarray(pcm)
+        if pcm.dtype != np.int16:
+            raise WriterError(self.path, f"audio/{name}/pcm", f"expected int16 samples, got {pcm.dtype}")
+        if pcm.ndim == 1 and spec.channels == 1:
+            pcm = pcm[:, None]
+        if pcm.ndim != 2 or pcm.shape[1] != spec.channels:
+            raise WriterError(self.path, f"audio/{name}/pcm",
+                              f"expected shape (n, {spec.channels}), got {pcm.shape}")
+        with self._lock:
+            buf = self._audio_buf[name]
+            if buf and host_time_ns < buf[-1][1]:
+                raise WriterError(self.path, f"audio/{name}/blocks", "host time went backwards")
+            buf.append((pcm.copy(), int(host_time_ns), int(flags), self._audio_count[name]))
+            self._audio_count[name] += len(pcm)
+        self._maybe_flush()
+
+    def append_frame(self, name: str, image: np.ndarray | None, time_ns: int, *, jpeg: bytes | None = None) -> None:
+        """Append one camera frame: RGB uint8 ``(H, W, 3)``, or already-encoded ``jpeg`` bytes."""
+        self._check_open()
+        spec = self._cameras.get(name)
+        if spec is None:
+            raise WriterError(self.path, f"cameras/{name}", "no such camera was declared")
+        field_name = f"cameras/{name}/frames"
+        if jpeg is None:
+            image = np.asarray(image)
+            if image.dtype != np.uint8 or image.shape != (spec.height, spec.width, 3):
+                raise WriterError(self.path, field_name,
+                                  f"expected uint8 ({spec.height}, {spec.width}, 3), got {image.dtype} {image.shape}")
+        elif spec.encoding != "jpeg":
+            raise WriterError(self.path, field_name, "JPEG bytes given for a raw camera")
+        with self._lock:
+            last = self._frame_last_t.get(name)
+            if last is not None and time_ns < last:
+                raise WriterError(self.path, f"cameras/{name}/time_ns", "frame time went backwards")
+            self._frame_last_t[name] = int(time_ns)
+            if spec.encoding == "raw":
+                payload: Any = image.copy()
+            elif jpeg is not None:
+                payload = np.frombuffer(jpeg, dtype=np.uint8)
+            else:
+                payload = self._encoder.submit(encode_jpeg, image.copy(), spec.jpeg_quality)
+            self._frame_buf[name].append((payload, int(time_ns)))
+        self._maybe_flush()
+
+    def append_robot(self, time_ns: int, state: np.ndarray, action: np.ndarray) -> None:
+        """Append one control frame: observed joint ``state`` and commanded ``action`` (float32)."""
+        self._check_open()
+        if self._robot is None:
+            raise WriterError(self.path, "robot", "no robot stream was declared")
+        state = np.asarray(state, dtype=np.float32).reshape(-1)
+        action = np.asarray(action, dtype=np.float32).reshape(-1)
+        if (len(state), len(action)) != self._robot_dims:
+            raise WriterError(self.path, "robot/state",
+                              f"expected {self._robot_dims} values for (state, action), got {(len(state), len(action))}")
+        with self._lock:
+            if self._robot_last_t is not None and time_ns < self._robot_last_t:
+                raise WriterError(self.path, "robot/time_ns", "control frame time went backwards")
+            self._robot_last_t = int(time_ns)
+            self._robot_buf.append((int(time_ns), state, action))
+        self._maybe_flush()
+
+    def add_event(self, time_ns: int, kind: str, **data: Any) -> None:
+        """Record a time-stamped event (``contact_on``, ``key``, ``fault``, ``note`` ...)."""
+        self._check_open()
+        payload = json.dumps(data, sort_keys=True, default=str)
+        with self._lock:
+            self._event_buf.append((int(time_ns), str(kind), payload))
+
+    # ---------------------------------------------------------------- flushing
+    def _maybe_flush(self) -> None:
+        if time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+
+    @staticmethod
+    def _extend(ds: h5py.Dataset, values) -> None:
+        n = len(values)
+        if n == 0:
+            return
+        start = ds.shape[0]
+        ds.resize(start + n, axis=0)
+        ds[start:] = values
+
+    def flush(self) -> None:
+        """Write everything buffered so far and flush the file (about once a second)."""
+        with self._lock:
+            audio = {n: b for n, b in self._audio_buf.items()}
+            self._audio_buf = {n: [] for n in self._audio}
+            frames = self._frame_buf
+            self._frame_buf = {n: [] for n in self._cameras}
+            robot, self._robot_buf = self._robot_buf, []
+            events, self._event_buf = self._event_buf, []
+        f = self._file
+        for name, blocks in audio.items():
+            if not blocks:
+                continue
+            g = f["audio"][name]
+            table = np.array([(first, t, len(p), fl) for p, t, fl, first in blocks], dtype=schema.BLOCK_DTYPE)
+            # pcm before blocks: a crash between the two leaves samples without a block, which
+            # recovery trims, never a block pointing at samples that do not exist.
+            self._extend(g["pcm"], np.concatenate([p for p, *_ in blocks]))
+            self._extend(g["blocks"], table)
+        for name, items in frames.items():
+            if not items:
+                continue
+            g = f["cameras"][name]
+            payloads = [p.result() if isinstance(p, Future) else p for p, _ in items]
+            if self._cameras[name].encoding == "jpeg":
+                arr = np.empty(len(payloads), dtype=object)
+                for i, p in enumerate(payloads):
+                    arr[i] = p if isinstance(p, np.ndarray) else np.frombuffer(p, dtype=np.uint8)
+                self._extend(g["frames"], arr)
+            else:
+                self._extend(g["frames"], np.stack(payloads))
+            self._extend(g["time_ns"], np.array([t for _, t in items], dtype=np.int64))
+        if robot:
+            g = f["robot"]
+            self._extend(g["state"], np.stack([s for _, s, _ in robot]))
+            self._extend(g["action"], np.stack([a for _, _, a in robot]))
+            self._extend(g["time_ns"], np.array([t for t, _, _ in robot], dtype=np.int64))
+        if events:
+            g = f["events"]
+            self._extend(g["data"], [d for _, _, d in events])
+            self._extend(g["kind"], [k for _, k, _ in events])
+            self._extend(g["time_ns"], np.array([t for t, _, _ in events], dtype=np.int64))
+        self._sync_to_disk()
+        self._last_flush = time.monotonic()
+
+    def _sync_to_disk(self) -> None:
+        self._file.flush()
+        if self.fsync:
+            os.fsync(self._file.id.get_vfd_handle())
+
+    # ----------------------------------------------------------------- closing
+    def close(self, *, success: bool | None = None, notes: str | None = None) -> Path:
+        """Flush, write final attributes, and atomically rename ``.partial`` -> final path."""
+        if self._closed:
+            return self.path
+        if success is not None:
+            self.success = success
+        if notes is not None:
+            self.notes = notes
+        self.flush()
+        a = self._file.attrs
+        if self.success is not None:
+            a["success"] = bool(self.success)
+        a["notes"] = self.notes
+        a["complete"] = True
+        self._file.flush()
+        self._file.close()
+        self._shutdown_encoder()
+        self._closed = True
+        if self.fsync:
+            fd = os.open(self.partial_path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        os.replace(self.partial_path, self.path)
+        return self.path
+
+    def discard(self) -> None:
+        """Drop this episode: close and delete the partial file."""
+        if self._closed:
+            return
+        self._file.close()
+        self._shutdown_encoder()
+        self._closed = True
+        self.partial_path.unlink(missing_ok=True)
+
+    def _shutdown_encoder(self) -> None:
+        if self._encoder is not None:
+            self._encoder.shutdown(wait=True)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> "EpisodeWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if self._closed:
+            return
+        if exc is not None:
+            # Keep what was recorded; say why the episode ended.
+            self.notes = (self.notes + "\n" if self.notes else "") + f"ended by {exc_type.__name__}: {exc}"
+        self.close()
