@@ -56,13 +56,10 @@ def _consistent_lengths(src: h5py.File) -> dict[str, int]:
 
 
 def _copy_truncated(src_ds: h5py.Dataset, dst_group: h5py.Group, name: str, n: int) -> None:
-    kwargs = {"chunks": src_ds.chunks, "maxshape": src_ds.maxshape, "fletcher32": src_ds.fletcher32}
-    data = src_ds[:n]
-    dst = dst_group.create_dataset(name, shape=(n,) + src_ds.shape[1:], dtype=src_ds.dtype, **kwargs)
-    if n:
-        dst[:] = data
-    for k, v in src_ds.attrs.items():
-        dst.attrs[k] = v
+    """Copy a dataset (same dtype, chunks, filters, attributes) keeping its first ``n`` rows."""
+    dst_group.copy(src_ds, name)
+    if dst_group[name].shape[0] != n:
+        dst_group[name].resize(n, axis=0)
 
 
 def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> RecoveryReport:

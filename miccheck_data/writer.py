@@ -164,7 +164,7 @@ class EpisodeWriter:
 
     # ------------------------------------------------------------------ layout
     def _create_layout(self, task: str, robot_type: str, control_rate_hz: float) -> None:
-        f = self._file = h5py.File(self.partial_path, "w")
+        f = self._file = h5py.File(self.partial_path, "w", locking=False)
         a = f.attrs
         a["schema"] = schema.SCHEMA_NAME
         a["schema_version"] = schema.SCHEMA_VERSION
@@ -357,10 +357,12 @@ class EpisodeWriter:
             g = f["cameras"][name]
             payloads = [p.result() if isinstance(p, Future) else p for p, _ in items]
             if self._cameras[name].encoding == "jpeg":
-                arr = np.empty(len(payloads), dtype=object)
+                ds = g["frames"]
+                start = ds.shape[0]
+                ds.resize(start + len(payloads), axis=0)
+                # One item at a time: h5py would turn equal-length byte arrays into a 2-D block.
                 for i, p in enumerate(payloads):
-                    arr[i] = p if isinstance(p, np.ndarray) else np.frombuffer(p, dtype=np.uint8)
-                self._extend(g["frames"], arr)
+                    ds[start + i] = p if isinstance(p, np.ndarray) else np.frombuffer(p, dtype=np.uint8)
             else:
                 self._extend(g["frames"], np.stack(payloads))
             self._extend(g["time_ns"], np.array([t for _, t in items], dtype=np.int64))

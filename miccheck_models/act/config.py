@@ -1,0 +1,172 @@
+"""Configuration of the ACT policy (Action Chunking with Transformers) with audio tokens.
+
+The field defaults are the paper's table (``ACTConfig.paper()``), which follows LeRobot's ACT
+defaults. ``ACTConfig.small()`` is a cheap variant for CPU tests and demos.
+
+Batch keys the model reads (see ``model.py``):
+    observation.images.<camera>  uint8   (B, 3, H, W)       one per name in ``camera_names``
+    observation.state            float32 (B, state_dim)     normalised
+    observation.audio            float32 (B, 1, n_mels, T)  normalised log-Mel, only if ``use_audio``
+    action                       float32 (B, chunk_size, action_dim)  normalised, training only
+    action_is_pad                bool    (B, chunk_size)                training only
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+BACKBONES = ("resnet18", "tiny")
+ACTIVATIONS = ("relu", "gelu")
+
+# Fields stored as tuples; JSON turns them into lists, from_dict turns them back.
+_TUPLE_FIELDS = ("camera_names", "image_size", "audio_channels")
+
+
+@dataclass
+class ACTConfig:
+    # --- inputs and outputs ---
+    camera_names: tuple[str, ...] = ("wrist",)  # batch key: observation.images.<name>
+    image_size: tuple[int, int] = (480, 640)  # (H, W) of every camera
+    state_dim: int = 6
+    action_dim: int = 6
+
+    # --- action chunking ---
+    chunk_size: int = 100  # actions predicted per forward pass
+    n_action_steps: int = 100  # actions executed from each chunk before predicting again
+    temporal_ensemble_coeff: float | None = None  # ACT paper uses 0.01; needs n_action_steps == 1
+
+    # --- vision backbone ---
+    # "resnet18": torchvision ResNet-18 up to layer4 with FrozenBatchNorm2d (the paper's backbone).
+    # "tiny": five stride-2 conv layers (also stride 32), random init; only for fast CPU tests/demos.
+    backbone: str = "resnet18"
+    # Local file with torchvision ResNet-18 ImageNet weights (.pth state dict or .safetensors).
+    # None: random init. Nothing is ever downloaded.
+    pretrained_backbone_path: str | None = None
+    replace_final_stride_with_dilation: bool = False
+
+    # --- transformer ---
+    pre_norm: bool = False  # False: post-norm, as in the paper
+    dim_model: int = 512
+    n_heads: int = 8
+    dim_feedforward: int = 3200
+    feedforward_activation: str = "relu"
+    n_encoder_layers: int = 4
+    n_decoder_layers: int = 1  # the original ACT code only ever used the first decoder layer
+    dropout: float = 0.1
+
+    # --- VAE (CVAE objective; latent is zero at inference) ---
+    use_vae: bool = True
+    latent_dim: int = 32
+    n_vae_encoder_layers: int = 4
+    kl_weight: float = 10.0
+
+    # --- audio (pin microphone): log-Mel frame -> n_audio_tokens encoder tokens ---
+    use_audio: bool = True  # False: the audio encoder does not exist and audio is not read
+    n_audio_tokens: int = 1
+    audio_n_mels: int = 32
+    audio_channels: tuple[int, ...] = (32, 64, 128)  # widths of the stride-2 conv layers
+
+    # --- optimisation ---
+    optimizer_lr: float = 1e-5
+    optimizer_weight_decay: float = 1e-4
+    optimizer_lr_backbone: float = 1e-5
+    grad_clip_norm: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in _TUPLE_FIELDS:
+            setattr(self, name, tuple(getattr(self, name)))
+        self.validate()
+
+    def validate(self) -> None:
+        def need(ok: bool, problem: str) -> None:
+            if not ok:
+                raise ValueError(f"ACTConfig: {problem}")
+
+        need(len(self.camera_names) >= 1, "camera_names must name at least one camera")
+        need(len(set(self.camera_names)) == len(self.camera_names), "camera_names has duplicates")
+        need(len(self.image_size) == 2 and min(self.image_size) > 0,
+             f"image_size must be (H, W), got {self.image_size}")
+        need(self.state_dim > 0 and self.action_dim > 0, "state_dim and action_dim must be positive")
+        need(self.chunk_size > 0, "chunk_size must be positive")
+        need(1 <= self.n_action_steps <= self.chunk_size,
+             f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}")
+        if self.temporal_ensemble_coeff is not None:
+            need(self.n_action_steps == 1,
+                 "temporal ensembling predicts every step: set n_action_steps=1 with temporal_ensemble_coeff")
+        need(self.backbone in BACKBONES, f"backbone must be one of {BACKBONES}, got {self.backbone!r}")
+        need(self.pretrained_backbone_path is None or self.backbone == "resnet18",
+             "pretrained_backbone_path is only for backbone='resnet18'")
+        need(self.dim_model % self.n_heads == 0, "dim_model must be divisible by n_heads")
+        need(self.dim_model % 2 == 0, "dim_model must be even (2-D sinusoidal embeddings)")
+        need(self.feedforward_activation in ACTIVATIONS,
+             f"feedforward_activation must be one of {ACTIVATIONS}")
+        need(self.n_encoder_layers >= 1 and self.n_decoder_layers >= 1, "need >= 1 encoder and decoder layer")
+        need(not self.use_vae or (self.latent_dim > 0 and self.n_vae_encoder_layers >= 1),
+             "use_vae needs latent_dim > 0 and n_vae_encoder_layers >= 1")
+        need(self.latent_dim > 0, "latent_dim must be positive (the latent token is always present)")
+        need(0.0 <= self.dropout < 1.0, "dropout must be in [0, 1)")
+        need(self.n_audio_tokens >= 1, "n_audio_tokens must be >= 1")
+        need(self.audio_n_mels >= 1 and len(self.audio_channels) >= 1, "bad audio encoder settings")
+
+    # --- derived names ---
+    @property
+    def image_keys(self) -> tuple[str, ...]:
+        return tuple(f"observation.images.{name}" for name in self.camera_names)
+
+    # --- JSON round trip ---
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        for name in _TUPLE_FIELDS:
+            d[name] = list(d[name])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "ACTConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"ACTConfig.from_dict: unknown fields {unknown}")
+        return cls(**d)
+
+    # --- presets ---
+    @classmethod
+    def paper(cls, **overrides: Any) -> "ACTConfig":
+        """The paper's table: ResNet-18, dim 512, 8 heads, FFN 3200, 4+1 layers, VAE (latent 32, 4 layers),
+        chunk 100, dropout 0.1, KL weight 10, AdamW lr 1e-5 / wd 1e-4 / backbone lr 1e-5, grad clip 10."""
+        return cls._preset({}, overrides)
+
+    @classmethod
+    def small(cls, **overrides: Any) -> "ACTConfig":
+        """A CPU-sized ACT for tests and demos: tiny conv backbone at 96x128, dim 128, 4 heads, FFN 256,
+        2 encoder / 1 decoder / 1 VAE-encoder layers, latent 16, chunk 50, audio convs (16, 32, 64), lr 1e-4
+        (the tiny backbone is trained from scratch, so it also gets 1e-4). Pass backbone="resnet18" for the
+        paper's backbone (then consider optimizer_lr_backbone=1e-5 with ImageNet weights)."""
+        settings: dict[str, Any] = dict(
+            image_size=(96, 128),
+            backbone="tiny",
+            chunk_size=50,
+            n_action_steps=50,
+            dim_model=128,
+            n_heads=4,
+            dim_feedforward=256,
+            n_encoder_layers=2,
+            n_decoder_layers=1,
+            latent_dim=16,
+            n_vae_encoder_layers=1,
+            audio_channels=(16, 32, 64),
+            optimizer_lr=1e-4,
+            optimizer_lr_backbone=1e-4,
+        )
+        return cls._preset(settings, overrides)
+
+    @classmethod
+    def _preset(cls, settings: dict[str, Any], overrides: dict[str, Any]) -> "ACTConfig":
+        # Unless n_action_steps is given: execute whole chunks, or one step per chunk when ensembling.
+        settings = {**settings, **overrides}
+        if "n_action_steps" not in overrides:
+            if settings.get("temporal_ensemble_coeff") is not None:
+                settings["n_action_steps"] = 1
+            elif "chunk_size" in settings:
+                settings["n_action_steps"] = settings["chunk_size"]
+        return cls(**settings)
