@@ -77,9 +77,13 @@ def encode_jpeg(image_rgb: np.ndarray, quality: int = 90) -> bytes:
     """RGB uint8 (H, W, 3) -> JPEG bytes (OpenCV, which releases the GIL while encoding)."""
     import cv2
 
-    ok, buf = cv2.imencode(
-        ".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
-    )
+    return _encode_bgr(cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), quality)
+
+
+def _encode_bgr(image_bgr: np.ndarray, quality: int) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", image_bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise WriterError(None, "frame", "OpenCV failed to encode a JPEG")
     return buf.tobytes()
@@ -290,7 +294,10 @@ class EpisodeWriter:
             elif jpeg is not None:
                 payload = np.frombuffer(jpeg, dtype=np.uint8)
             else:
-                payload = self._encoder.submit(encode_jpeg, image.copy(), spec.jpeg_quality)
+                import cv2
+
+                # The channel swap doubles as the copy that frees the caller's buffer.
+                payload = self._encoder.submit(_encode_bgr, cv2.cvtColor(image, cv2.COLOR_RGB2BGR), spec.jpeg_quality)
             self._frame_buf[name].append((payload, int(time_ns)))
         self._maybe_flush()
 
