@@ -1,0 +1,5 @@
+"""Torch Dataset views over MicCheck datasets: what the models consume."""
+from .audio_windows import AudioWindows, Split
+from .policy_frames import PolicyFrames
+
+__all__ = ["AudioWindows", "PolicyFrames", "Split"]

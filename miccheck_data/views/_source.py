@@ -1,0 +1,26 @@
+"""Resolve what a view reads: a dataset folder, a Dataset, or a list of episode files."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..dataset import Dataset
+from ..errors import DatasetError
+from ..reader import EpisodeReader
+
+
+def resolve_episodes(source, where: dict | None = None, split: str | None = None) -> list[EpisodeReader]:
+    """Episode readers for ``source``, filtered by label values (``where``) and a manifest split."""
+    where = where or {}
+    if isinstance(source, (str, Path)) and Path(source).is_dir():
+        source = Dataset.open(source)
+    if isinstance(source, Dataset):
+        readers = source.filter(split=split, **where)
+    else:
+        if split:
+            raise DatasetError(None, "split", "a manifest split needs a dataset folder, not a list of files")
+        readers = [s if isinstance(s, EpisodeReader) else EpisodeReader(s) for s in source]
+        readers = [r for r in readers
+                   if all(r.labels.get(k) in (v if isinstance(v, (list, tuple, set)) else [v]) for k, v in where.items())]
+    if not readers:
+        raise DatasetError(getattr(source, "root", None), "episodes", f"no episodes match {where or 'the source'}")
+    return readers

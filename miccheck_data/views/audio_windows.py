@@ -1,0 +1,226 @@
+"""AudioWindows: fixed-length audio windows with class labels, for the Mel-CNN classifier.
+
+Each episode's microphone stream is tiled into windows (paper: 1 s, no
+overlap). A window's label is the episode's label under ``label_key``
+(``object`` by default; ``interaction`` works too), except that windows
+without contact are the ``blank`` class: all windows of blank episodes, and,
+where an episode has ``contact_on``/``contact_off`` events, the windows that
+overlap no contact interval. ``clip=True`` treats each episode as one short
+clip (e.g. a spoken digit) cropped or padded to one window.
+
+Items are ``(waveform, label)``: int16 ``(channels, samples)`` at the view's
+``sample_rate`` (resampled when an episode was recorded at another rate) and
+an int class index. Features are computed by the model's front end (batched),
+so samples stay compact until then.
+
+Example::
+
+    view = AudioWindows("data/materials", window=WindowSpec(1.0))
+    split = view.split("episode", val_fraction=0.2, seed=0)   # default: grouped by episode
+    train, val = view.subset(split.train), view.subset(split.val)
+    x, y = view[0]            # torch.int16 (1, 48000), int
+    view.classes[y]           # 'glass_cup'
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset as TorchDataset, Subset
+
+from ..errors import DatasetError
+from ..windowing import WindowSpec
+from ._source import resolve_episodes
+
+BLANK = "blank"
+SPLIT_METHODS = ("episode", "window", "manifest")
+
+
+@dataclass(frozen=True)
+class Split:
+    """Train/validation window indices and how they were made (report this beside any number)."""
+
+    train: list
+    val: list
+    method: str
+    seed: int
+    val_fraction: float
+
+    def describe(self) -> str:
+        if self.method == "manifest":
+            return f"manifest split ({len(self.train)} train / {len(self.val)} val windows)"
+        kind = "grouped by episode" if self.method == "episode" else "window-level stratified (paper)"
+        return (f"{kind}, {1 - self.val_fraction:.0%}:{self.val_fraction:.0%}, seed {self.seed} "
+                f"({len(self.train)} train / {len(self.val)} val windows)")
+
+    def to_dict(self) -> dict:
+        return {"method": self.method, "seed": self.seed, "val_fraction": self.val_fraction,
+                "n_train": len(self.train), "n_val": len(self.val), "description": self.describe()}
+
+
+class AudioWindows(TorchDataset):
+    def __init__(self, source, *, window: WindowSpec = WindowSpec(1.0), label_key: str = "object",
+                 sample_rate: int | None = None, mic: str | None = None, classes: list[str] | None = None,
+                 where: dict | None = None, split: str | None = None, clip: bool = False,
+                 min_contact_s: float = 0.05, blank_label: str = BLANK):
+        self.window = window
+        self.label_key = label_key
+        self.clip = clip
+        self.blank_label = blank_label
+        self.episodes = resolve_episodes(source, where, split)
+        self.mic = mic
+        rates = {ep.audio(mic).sample_rate for ep in self.episodes}
+        self.sample_rate = int(sample_rate or max(rates))
+        self.n_samples = window.length(self.sample_rate)
+        self.channels = self.episodes[0].audio(mic).channels
+        self._build_index(min_contact_s)
+        found = sorted(set(self._label_names))
+        if classes is None:
+            classes = [c for c in found if c != blank_label] + ([blank_label] if blank_label in found else [])
+        unknown = sorted(set(found) - set(classes))
+        if unknown:
+            raise DatasetError(None, f"labels/{label_key}", f"labels {unknown} are not in classes {classes}")
+        self.classes = list(classes)
+        lookup = {c: i for i, c in enumerate(self.classes)}
+        self.labels = np.array([lookup[n] for n in self._label_names], dtype=np.int64)
+
+    # ----------------------------------------------------------------- index
+    def _build_index(self, min_contact_s: float) -> None:
+        ep_idx, starts, names = [], [], []
+        for e, ep in enumerate(self.episodes):
+            a = ep.audio(self.mic)
+            if a.channels != self.channels:
+                raise DatasetError(ep.path, f"audio/{a.name}", f"{a.channels} channels; other episodes have {self.channels}")
+            src_len = self.window.length(a.sample_rate)
+            label = ep.labels.get(self.label_key, "")
+            if not label:
+                raise DatasetError(ep.path, f"labels/{self.label_key}", "episode has no such label")
+            if self.clip:
+                ep_idx.append(e)
+                starts.append(self._clip_start(a, src_len))
+                names.append(label)
+                continue
+            intervals = self._contact_intervals(ep, a) if label != self.blank_label else None
+            for start, stop in self.window.tile(a.n_samples, a.sample_rate):
+                if intervals is not None and len(intervals):
+                    overlap = np.clip(np.minimum(intervals[:, 1], stop) - np.maximum(intervals[:, 0], start), 0, None).sum()
+                    names.append(label if overlap >= min_contact_s * a.sample_rate else self.blank_label)
+                else:
+                    names.append(label)
+                ep_idx.append(e)
+                starts.append(start)
+        self.episode_index = np.array(ep_idx, dtype=np.int64)
+        self.starts = np.array(starts, dtype=np.int64)
+        self._label_names = names
+
+    @staticmethod
+    def _contact_intervals(ep, audio) -> np.ndarray | None:
+        """Contact intervals in sample indices from contact_on/contact_off events (None: no events)."""
+        evs = [e for e in ep.events() if e.kind in ("contact_on", "contact_off")]
+        if not evs:
+            return None
+        out, on = [], None
+        for e in sorted(evs, key=lambda e: e.time_ns):
+            if e.kind == "contact_on" and on is None:
+                on = e.time_ns
+            elif e.kind == "contact_off" and on is not None:
+                out.append((on, e.time_ns))
+                on = None
+        if on is not None:
+            out.append((on, audio.time_of(audio.n_samples - 1) + 1))
+        if not out:
+            return np.zeros((0, 2), np.int64)
+        return np.stack([audio.index_at(np.array(out)[:, 0]), audio.index_at(np.array(out)[:, 1])], axis=1)
+
+    @staticmethod
+    def _clip_start(audio, length: int) -> int:
+        """Short clip: centred padding. Long clip: the loudest ``length`` samples."""
+        n = audio.n_samples
+        if n <= length:
+            return -((length - n) // 2)
+        x = audio.read().astype(np.float64).mean(axis=1)
+        energy = np.concatenate([[0.0], np.cumsum(x * x)])
+        return int(np.argmax(energy[length:] - energy[:-length]))
+
+    # ----------------------------------------------------------------- items
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def __getitem__(self, i: int):
+        ep = self.episodes[self.episode_index[i]]
+        a = ep.audio(self.mic)
+        start = int(self.starts[i])
+        if a.sample_rate == self.sample_rate:
+            pcm = a.read(start, start + self.n_samples)
+        else:
+            src_len = self.window.length(a.sample_rate)
+            pcm = self._resample(a.read(start, start + src_len), a.sample_rate)
+        return torch.from_numpy(np.ascontiguousarray(pcm.T)), int(self.labels[i])
+
+    def _resample(self, pcm: np.ndarray, rate: int) -> np.ndarray:
+        import torchaudio.functional as AF
+
+        x = torch.from_numpy(pcm.T.astype(np.float32))
+        y = AF.resample(x, rate, self.sample_rate)[:, : self.n_samples]
+        if y.shape[1] < self.n_samples:
+            y = torch.nn.functional.pad(y, (0, self.n_samples - y.shape[1]))
+        return torch.clamp(torch.round(y), -32768, 32767).to(torch.int16).numpy().T
+
+    # ---------------------------------------------------------------- splits
+    def group_ids(self) -> np.ndarray:
+        return self.episode_index
+
+    def class_counts(self, indices=None) -> dict[str, int]:
+        labels = self.labels if indices is None else self.labels[np.asarray(indices, dtype=np.int64)]
+        return {c: int((labels == k).sum()) for k, c in enumerate(self.classes)}
+
+    def split(self, method: str = "episode", *, val_fraction: float = 0.2, seed: int = 0,
+              train_split: str = "train", val_split: str = "test", dataset=None) -> Split:
+        """Deterministic train/validation split.
+
+        ``episode`` (default): stratified by the episode's label, whole
+        episodes on one side only. ``window``: the paper's stratified
+        window-level split (adjacent windows of a recording land on both
+        sides, which overstates accuracy). ``manifest``: the dataset's named
+        splits (e.g. FSDD's official train/test).
+        """
+        if method not in SPLIT_METHODS:
+            raise ValueError(f"split method must be one of {SPLIT_METHODS}, got {method!r}")
+        rng = np.random.default_rng(seed)
+        if method == "window":
+            val = []
+            for k in range(len(self.classes)):
+                idx = np.flatnonzero(self.labels == k)
+                rng.shuffle(idx)
+                val += idx[: int(round(val_fraction * len(idx)))].tolist()
+            val_set = set(val)
+        elif method == "episode":
+            by_label: dict[str, list[int]] = {}
+            for e, ep in enumerate(self.episodes):
+                by_label.setdefault(ep.labels.get(self.label_key, ""), []).append(e)
+            val_eps = set()
+            for label in sorted(by_label):
+                eps = np.array(by_label[label])
+                rng.shuffle(eps)
+                n_val = int(round(val_fraction * len(eps))) if len(eps) > 1 else 0
+                val_eps.update(eps[: max(n_val, 1 if len(eps) > 1 else 0)].tolist())
+            val_set = set(np.flatnonzero(np.isin(self.episode_index, list(val_eps))).tolist())
+        else:
+            if dataset is None:
+                raise DatasetError(None, "split", "a manifest split needs the Dataset (dataset=...)")
+            splits = dataset.manifest["splits"]
+            for name in (train_split, val_split):
+                if name not in splits:
+                    raise DatasetError(dataset.root, f"splits/{name}", "no such split in the manifest")
+            val_ids = set(splits[val_split])
+            train_ids = set(splits[train_split])
+            ids = np.array([ep.episode_id for ep in self.episodes])[self.episode_index]
+            val_set = set(np.flatnonzero(np.isin(ids, list(val_ids))).tolist())
+            train = np.flatnonzero(np.isin(ids, list(train_ids))).tolist()
+            return Split(train, sorted(val_set), method, seed, val_fraction)
+        train = [i for i in range(len(self)) if i not in val_set]
+        return Split(train, sorted(val_set), method, seed, val_fraction)
+
+    def subset(self, indices) -> Subset:
+        return Subset(self, list(indices))
