@@ -65,6 +65,7 @@ class Dataset:
     def __init__(self, root: str | Path, manifest: dict):
         self.root = Path(root)
         self.manifest = manifest
+        self._pending: list | None = None
 
     # ------------------------------------------------------------- create/open
     @classmethod
@@ -137,8 +138,8 @@ class Dataset:
         return self.root / entry["file"]
 
     def _next_id(self) -> str:
-        used = {e["episode_id"] for e in self.entries}
-        i = len(self.entries)
+        used = {e["episode_id"] for e in self.entries} | {Path(p).stem for p in (self._pending or [])}
+        i = len(self.entries) + len(self._pending or [])
         while f"ep_{i:06d}" in used or (self.root / schema.EPISODES_DIR / f"ep_{i:06d}{schema.EPISODE_SUFFIX}").exists() \
                 or (self.root / schema.EPISODES_DIR / f"ep_{i:06d}{schema.EPISODE_SUFFIX}{schema.PARTIAL_SUFFIX}").exists():
             i += 1
@@ -152,32 +153,55 @@ class Dataset:
 
     def add_episode(self, path: str | Path) -> dict:
         """Register a closed episode file that lies in ``episodes/``: manifest entry + stats merge."""
-        path = Path(path)
-        if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
-            raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
-        with EpisodeReader(path) as ep:
-            entry = {
-                "episode_id": ep.episode_id,
-                "file": f"{schema.EPISODES_DIR}/{path.name}",
-                "duration_s": round(ep.duration_s, 6),
-                "labels": ep.labels,
-                "task": ep.task,
-                "success": None if ep.success is None else bool(ep.success),
-                "recovered": bool(ep.attrs.get("recovered", False)),
-                "robot_frames": len(ep.robot) if ep.has_robot else 0,
-                "audio": {n: {"samples": ep.audio(n).n_samples, "sample_rate": ep.audio(n).sample_rate}
-                          for n in ep.audio_names},
-                "cameras": {n: {"frames": len(ep.camera(n))} for n in ep.camera_names},
-            }
-            stats = episode_stats(ep)
+        return self.add_episodes([path])[0]
+
+    def add_episodes(self, paths) -> list[dict]:
+        """Register several closed episode files with one manifest update (imports, simulations)."""
+        entries, stats = [], []
+        for path in map(Path, paths):
+            if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
+                raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
+            with EpisodeReader(path) as ep:
+                entries.append(self._entry(ep, path))
+                stats.append(episode_stats(ep))
         with self._locked() as m:
-            if any(e["episode_id"] == entry["episode_id"] for e in m["episodes"]):
-                raise DatasetError(self.root, "episodes", f"episode id {entry['episode_id']!r} is already registered")
-            m["episodes"].append(entry)
-            for key, s in stats.items():
-                old = m["stats"].get(key)
-                m["stats"][key] = (RunningStats.from_json(old).merge(s) if old else s).to_json()
-        return entry
+            known = {e["episode_id"] for e in m["episodes"]}
+            for entry, st in zip(entries, stats):
+                if entry["episode_id"] in known:
+                    raise DatasetError(self.root, "episodes", f"episode id {entry['episode_id']!r} is already registered")
+                known.add(entry["episode_id"])
+                m["episodes"].append(entry)
+                for key, s in st.items():
+                    old = m["stats"].get(key)
+                    m["stats"][key] = (RunningStats.from_json(old).merge(s) if old else s).to_json()
+        return entries
+
+    @contextmanager
+    def deferred(self):
+        """Register episodes closed inside this block in one manifest update at its end."""
+        self._pending = []
+        try:
+            yield self
+        finally:
+            pending, self._pending = self._pending, None
+            if pending:
+                self.add_episodes(pending)
+
+    @staticmethod
+    def _entry(ep: EpisodeReader, path: Path) -> dict:
+        return {
+            "episode_id": ep.episode_id,
+            "file": f"{schema.EPISODES_DIR}/{path.name}",
+            "duration_s": round(ep.duration_s, 6),
+            "labels": ep.labels,
+            "task": ep.task,
+            "success": None if ep.success is None else bool(ep.success),
+            "recovered": bool(ep.attrs.get("recovered", False)),
+            "robot_frames": len(ep.robot) if ep.has_robot else 0,
+            "audio": {n: {"samples": ep.audio(n).n_samples, "sample_rate": ep.audio(n).sample_rate}
+                      for n in ep.audio_names},
+            "cameras": {n: {"frames": len(ep.camera(n))} for n in ep.camera_names},
+        }
 
     def reader(self, index_or_id: int | str) -> EpisodeReader:
         if isinstance(index_or_id, str):
@@ -252,5 +276,8 @@ class DatasetEpisodeWriter(EpisodeWriter):
         was_closed = self.closed
         path = super().close(**kwargs)
         if not was_closed:
-            self.dataset.add_episode(path)
+            if self.dataset._pending is not None:
+                self.dataset._pending.append(path)
+            else:
+                self.dataset.add_episode(path)
         return path

@@ -1,7 +1,7 @@
 """Simulated sound-sorting task (the paper's task ii): sort a cap by whether it rattles.
 
 A kinematic 6-joint arm shaped like the LeRobot SO-101 stands on a table with a
-fixed camera behind and above it. A cap lies on the table in front of the
+fixed camera behind, right of and above it. A cap lies on the table in front of the
 robot; it hides a screw or it does not. The robot picks the cap, shakes it and
 puts it in the LEFT bin if it rattled (screw inside) and in the RIGHT bin if it
 did not. The screw is never visible and the shake looks the same either way:
@@ -24,8 +24,8 @@ Frames and units
 ----------------
 World frame: metres, origin at the robot base on the table top, +x forward
 (away from the robot), +y to the robot's LEFT, +z up. The camera looks forward
-over the robot's shoulder, so the robot's left is also the image's left and the
-"left" bin is on the left of the picture.
+over the robot's right shoulder, so the robot's left is also the image's left and
+the "left" bin is on the left of the picture (the right bin is the nearer one).
 
 Joints (degrees, gripper in percent), in ``JOINT_NAMES`` order:
 
@@ -540,7 +540,6 @@ class SoundSortingSim:
         self.cap_vel = np.zeros(3)
         self._cap_hist = [self.cap.copy(), self.cap.copy()]  # for the cap's acceleration
         self._grip_offset = np.zeros(3)
-        self.grasped_prev = False
         # Audio: the mic stream is the same in both conditions; the screw has its own stream.
         self.mic = _PinMic(self._mic_rng, self.audio_rate)
         self.screw = _Screw(self._screw_rng) if self.has_screw else None
@@ -574,6 +573,8 @@ class SoundSortingSim:
         step. The jaws cannot close through a held cap: while grasped the gripper
         stays at ``CAP_GRIP_OPENING`` or wider.
         """
+        if not self._episode_started:
+            raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (6,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be 6 finite joint targets, got {action!r}")
@@ -584,7 +585,6 @@ class SoundSortingSim:
         t_end = self.time_at_step(self.k)
         self.q_prev = self.q.copy()
         self.cap_prev = self.cap.copy()
-        self.grasped_prev = self.cap_state == "grasped"
         self.q = self.q + np.clip(self.target - self.q, -MAX_SPEED * dt, MAX_SPEED * dt)
 
         tool_prev = forward_kinematics(self.q_prev)["tool"]
@@ -910,7 +910,9 @@ class ScriptedExpert:
         None: the expert knows the condition (screw -> left). "left"/"right":
         always that bin (a policy that ignores the sound). "audio": decide from
         what the microphone heard during the shake (high-band energy above
-        ``audio_threshold``): an expert that listens instead of knowing.
+        ``audio_threshold``, calibrated at 48 kHz: with screw the score runs
+        ~1.5e-5 to 1.2e-4, without ~2e-6 to 7e-6): an expert that listens
+        instead of knowing.
 
     Call it with an observation dict, once per control step; it returns the
     joint targets (6,) float32. ``pop_events()`` gives the phase events
@@ -1127,8 +1129,8 @@ def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: 
                             robot=RobotSpec(joint_names=JOINT_NAMES, state_units="deg", action_units="deg"),
                             notes="simulated; gripper joint in percent (0 closed, 100 open)") as wr:
             cam_t0 = int(obs["time_ns"])
-            cam_j = 0
-            def frame_time(j: int) -> int:
+
+            def frame_time(j: int) -> int:  # the camera's own clock, exact
                 return cam_t0 + (j * frame_ns.numerator) // frame_ns.denominator
             wr.append_frame(camera, obs["image"], frame_time(0))  # frame 0 at the episode start
             cam_j = 1
