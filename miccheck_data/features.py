@@ -18,7 +18,7 @@ class LogMelConfig:
 
     sample_rate: int = 48_000
     n_fft: int = 2048
-    hop_length: int = 512
+    hop_length: int = 1024
     n_mels: int = 64
     f_min: float = 0.0
     f_max: float | None = None  # None = Nyquist

@@ -1,6 +1,113 @@
-"""Model subcommands of ``miccheck`` (train, eval, classify, demo)."""
+"""Model subcommands of ``miccheck``: train, eval, classify, demo."""
 from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+
+def cmd_train_melcnn(args) -> int:
+    from .melcnn.train import TrainConfig, train_melcnn
+
+    tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
+                     val_fraction=args.val_fraction, label_key=args.label_key, clip=args.clip,
+                     num_workers=args.workers, train_split=args.train_split, val_split=args.val_split)
+    m = train_melcnn(args.dataset, args.out, train_cfg=tc, resume=args.resume)
+    print(f"validation accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
+    print(f"confusion matrix: {Path(args.out) / 'confusion.png'}; metrics: {Path(args.out) / 'metrics.json'}")
+    return 0
+
+
+def cmd_eval_melcnn(args) -> int:
+    from .melcnn.train import evaluate_melcnn
+
+    m = evaluate_melcnn(args.run, args.dataset, split=args.split, all_windows=args.all, out=args.out)
+    print(f"accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
+    for c, r in m["per_class_recall"].items():
+        print(f"  {c:>16s} recall {r:.3f}")
+    return 0
+
+
+def cmd_classify(args) -> int:
+    from .melcnn.train import classify_file
+
+    for w in classify_file(args.run, args.file, hop_s=args.hop):
+        tag = w["label"] if w["contact"] else f"{w['label']} (no contact)"
+        print(f"{w['start_s']:8.2f} - {w['end_s']:8.2f} s  {tag:<24s} p={w['probability']:.3f}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from miccheck_data.sim.materials import write_materials_dataset
+
+    from .melcnn.train import TrainConfig, train_melcnn
+
+    out = Path(args.out)
+    data, run = out / "materials", out / "melcnn"
+    t0 = time.perf_counter()
+    if not (data / "manifest.json").exists():
+        print(f"[1/2] synthesising the material benchmark into {data} ...")
+        write_materials_dataset(data, seed=args.seed, takes_per_class=args.takes_per_class)
+    else:
+        print(f"[1/2] using the existing material benchmark in {data}")
+    t1 = time.perf_counter()
+    print(f"[2/2] training the Mel-CNN ({args.epochs} epochs, split grouped by episode) ...")
+    m = train_melcnn(data, run, train_cfg=TrainConfig(epochs=args.epochs, seed=args.seed))
+    t2 = time.perf_counter()
+    print()
+    print(f"validation accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
+    worst = sorted(m["per_class_recall"].items(), key=lambda kv: kv[1])[:3]
+    print("lowest recall: " + ", ".join(f"{c} {r:.2f}" for c, r in worst))
+    print(f"confusion matrix: {run / 'confusion.png'}")
+    print(f"training curves:  {run / 'curves.png'}")
+    print(f"metrics:          {run / 'metrics.json'}")
+    print(f"time: synthesis {t1 - t0:.0f} s, training {t2 - t1:.0f} s")
+    return 0
 
 
 def register(sub) -> None:
-    """Add the model subcommands to the ``miccheck`` parser."""
+    p = sub.add_parser("train", help="train a model from a dataset")
+    ts = p.add_subparsers(dest="model", metavar="MODEL")
+    ts.required = True
+    m = ts.add_parser("melcnn", help="Mel-spectrogram CNN classifier")
+    m.add_argument("--dataset", required=True, type=Path)
+    m.add_argument("--out", required=True, type=Path)
+    m.add_argument("--epochs", type=int, default=40, help="paper: 2000")
+    m.add_argument("--batch-size", type=int, default=32)
+    m.add_argument("--lr", type=float, default=3e-4)
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--split", choices=("episode", "window", "manifest"), default="episode",
+                   help="episode: grouped by recording (default); window: the paper's stratified window split; "
+                        "manifest: the dataset's named splits")
+    m.add_argument("--val-fraction", type=float, default=0.2)
+    m.add_argument("--train-split", default="train")
+    m.add_argument("--val-split", default="test")
+    m.add_argument("--label-key", default="object")
+    m.add_argument("--clip", action="store_true", help="one window per episode (short clips)")
+    m.add_argument("--workers", type=int, default=2)
+    m.add_argument("--resume", action="store_true")
+    m.set_defaults(func=cmd_train_melcnn)
+
+    p = sub.add_parser("eval", help="evaluate a trained model")
+    es = p.add_subparsers(dest="model", metavar="MODEL")
+    es.required = True
+    m = es.add_parser("melcnn")
+    m.add_argument("run", type=Path)
+    m.add_argument("--dataset", required=True, type=Path)
+    m.add_argument("--split", choices=("episode", "window", "manifest"), help="default: the run's own split")
+    m.add_argument("--all", action="store_true", help="every window of the dataset")
+    m.add_argument("--out", type=Path)
+    m.set_defaults(func=cmd_eval_melcnn)
+
+    p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")
+    p.add_argument("run", type=Path)
+    p.add_argument("file", type=Path)
+    p.add_argument("--hop", type=float, default=None, help="hop between windows in seconds (default: window length)")
+    p.set_defaults(func=cmd_classify)
+
+    p = sub.add_parser("demo", help="synthesise the material benchmark and train the Mel-CNN on it")
+    p.add_argument("--out", type=Path, default=Path("runs/demo"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--takes-per-class", type=int, default=40)
+    p.add_argument("--epochs", type=int, default=40)
+    p.set_defaults(func=cmd_demo)

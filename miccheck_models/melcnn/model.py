@@ -1,0 +1,83 @@
+"""MelCNN: a compact 2-D CNN on single-channel log-Mel spectrograms (the paper's classifier).
+
+    waveform (B, C, samples) --FeatureFrontend--> (B, 1, n_mels, frames)
+      -> [Conv3x3 -> BatchNorm -> ReLU (-> MaxPool)] x 3
+      -> AdaptiveAvgPool2d(1) -> Dropout -> Linear(n_classes)
+
+The front end (log-Mel + per-bin normalisation fitted on the training split)
+is part of the model, so a saved model classifies raw audio exactly as it was
+trained, from a file or a live stream.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from miccheck_data.features import FeatureFrontend
+
+from .config import MelCNNConfig
+
+
+class ConvBlock(nn.Sequential):
+    def __init__(self, c_in: int, c_out: int, kernel_size: int, pool: int):
+        layers = [nn.Conv2d(c_in, c_out, kernel_size, padding=kernel_size // 2, bias=False),
+                  nn.BatchNorm2d(c_out), nn.ReLU(inplace=True)]
+        if pool > 1:
+            layers.append(nn.MaxPool2d(pool))
+        super().__init__(*layers)
+
+
+class MelCNN(nn.Module):
+    def __init__(self, config: MelCNNConfig):
+        super().__init__()
+        self.config = config
+        self.frontend = FeatureFrontend(config.features)
+        c = config.channels
+        self.blocks = nn.Sequential(
+            ConvBlock(1, c[0], config.kernel_size, config.pool),
+            ConvBlock(c[0], c[1], config.kernel_size, config.pool),
+            ConvBlock(c[1], c[2], config.kernel_size, 1),
+        )
+        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.dropout = nn.Dropout(config.dropout)
+        self.classifier = nn.Linear(c[2], config.n_classes)
+
+    def classify_features(self, feats: torch.Tensor) -> torch.Tensor:
+        """Normalised log-Mel (B, 1, n_mels, frames) -> logits (B, n_classes)."""
+        x = self.pool(self.blocks(feats)).flatten(1)
+        return self.classifier(self.dropout(x))
+
+    def forward(self, waveform: torch.Tensor) -> torch.Tensor:
+        """Waveform int16 or float (B, C, samples) -> logits (B, n_classes)."""
+        return self.classify_features(self.frontend(waveform))
+
+    # --------------------------------------------------------- save / load
+    def save_pretrained(self, folder: str | Path) -> Path:
+        """``config.json`` + ``model.safetensors`` (weights, BN statistics and feature normalisation)."""
+        from safetensors.torch import save_file
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "config.json").write_text(json.dumps({"model": "miccheck-melcnn", **self.config.to_dict()}, indent=1))
+        state = {k: v.contiguous() for k, v in self.state_dict().items()}
+        save_file(state, str(folder / "model.safetensors"))
+        return folder
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path, map_location: str = "cpu") -> "MelCNN":
+        from safetensors.torch import load_file
+
+        folder = Path(folder)
+        cfg_path = folder / "config.json"
+        if not cfg_path.exists():
+            from miccheck_data.errors import MicCheckError
+
+            raise MicCheckError(folder, "config.json", "not a Mel-CNN run folder (no config.json)")
+        d = json.loads(cfg_path.read_text())
+        d.pop("model", None)
+        model = cls(MelCNNConfig.from_dict(d))
+        model.load_state_dict(load_file(str(folder / "model.safetensors"), device=map_location))
+        return model.eval()
