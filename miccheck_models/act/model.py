@@ -380,10 +380,11 @@ class ACT(nn.Module):
 
         return actions, (None if mu is None else (mu, logvar))
 
-    def compute_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+    def compute_loss(self, batch: dict[str, Tensor], forward=None) -> tuple[Tensor, dict[str, float]]:
         """L1 over the action chunk, averaged over non-padded entries, plus kl_weight * KL(q(z) || N(0, I))
-        (KL summed over latent dims, averaged over the batch)."""
-        actions_hat, latent = self(batch)
+        (KL summed over latent dims, averaged over the batch). ``forward``: a wrapper of this model to call
+        instead (DistributedDataParallel, whose gradient hooks run on its own forward)."""
+        actions_hat, latent = (forward or self)(batch)
         target = batch["action"]
         is_pad = batch.get("action_is_pad")
         valid = torch.ones_like(target[..., :1]) if is_pad is None else (~is_pad)[..., None].to(target.dtype)

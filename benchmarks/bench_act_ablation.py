@@ -1,0 +1,53 @@
+"""The paper's ablation in simulation: ACT vision+audio vs vision-only on the same 20 sound-sorting
+demonstrations (10 per condition), both evaluated closed-loop. Prints the table and the time taken.
+
+    python benchmarks/bench_act_ablation.py [--steps 3000] [--episodes 10] [--out runs/ablation]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from miccheck_data import Dataset
+from miccheck_data.sim.sound_sorting import write_demonstrations
+from miccheck_models.act.evaluate import evaluate_act_sim
+from miccheck_models.act.train import ACTTrainConfig, train_act
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=Path("runs/ablation"))
+    ap.add_argument("--demos", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per condition")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    data = args.out / "demos"
+    if not Dataset.is_dataset(data):
+        write_demonstrations(data, episodes=args.demos, seed=args.seed)
+    rows = []
+    for use_audio in (True, False):
+        name = "vision+audio" if use_audio else "vision only"
+        run = args.out / ("act_audio" if use_audio else "act_vision")
+        t0 = time.perf_counter()
+        tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size, use_audio=use_audio,
+                                                 seed=args.seed))
+        t1 = time.perf_counter()
+        ev = evaluate_act_sim(run, episodes_per_condition=args.episodes)
+        t2 = time.perf_counter()
+        rows.append({"input": name, **ev["success_rate"], "overall": ev["overall_success_rate"],
+                     "train_s": round(t1 - t0), "eval_s": round(t2 - t1), "final_loss": tr["final_loss"]})
+        print(json.dumps(rows[-1]), flush=True)
+    print(f"\nsound sorting, small ACT preset, {args.demos} demos, {args.steps} steps, "
+          f"{args.episodes} closed-loop episodes per condition")
+    print(f"{'input':<14s} {'has_screw':>9s} {'no_screw':>9s} {'overall':>8s} {'train s':>8s} {'eval s':>7s}")
+    for r in rows:
+        print(f"{r['input']:<14s} {r['has_screw']:9.2f} {r['no_screw']:9.2f} {r['overall']:8.2f} {r['train_s']:8d} {r['eval_s']:7d}")
+    (args.out / "ablation.json").write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()

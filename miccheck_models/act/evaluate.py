@@ -1,0 +1,49 @@
+"""Closed-loop evaluation of an ACT run in the simulated sound-sorting task."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from .policy import ACTPolicy
+from .runtime import ObservationEncoder
+
+
+def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
+                     out: str | Path | None = None, save_frames: bool = True) -> dict:
+    """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video)."""
+    from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
+
+    run = Path(run)
+    policy = ACTPolicy.load(run)
+    enc = ObservationEncoder(policy)
+    cam = enc.cameras[0]
+    latency = []
+
+    def policy_fn(obs):
+        t0 = time.perf_counter()
+        action = policy.select_action(enc.encode({cam: obs["image"]}, obs["state"], obs["audio_history"]))
+        latency.append(time.perf_counter() - t0)
+        return action
+
+    t0 = time.perf_counter()
+    res = evaluate_policy(policy_fn, episodes_per_condition=episodes_per_condition, seed=seed,
+                          reset_fn=lambda info: policy.reset(), image_size=enc.image_size,
+                          record_frames=save_frames)
+    out = Path(out) if out else run
+    out.mkdir(parents=True, exist_ok=True)
+    frames = res.pop("frames", {})
+    summary = {
+        "run": str(run), "use_audio": policy.config.use_audio, "seed": seed,
+        "episodes_per_condition": episodes_per_condition,
+        "success_rate": res["success_rate"], "overall_success_rate": res["overall_success_rate"],
+        "successes": res["successes"], "outcomes": res["outcomes"],
+        "seconds": round(time.perf_counter() - t0, 1),
+        "mean_step_ms": round(1000 * sum(latency) / max(len(latency), 1), 2),
+    }
+    (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str))
+    for cond, fr in frames.items():
+        if fr:
+            frame_strip(fr, out / f"rollout_{cond}.png")
+            save_video(fr, out / f"rollout_{cond}.mp4")
+    return summary

@@ -1,0 +1,67 @@
+"""Turn raw observations (camera RGB, joint state, recent pin-mic samples) into what ACT consumes,
+with exactly the feature settings and statistics the policy was trained with.
+
+The same encoder serves the simulator's closed-loop evaluation and a rollout on the robot.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from miccheck_data.features import LogMel, LogMelConfig
+
+AUDIO_WINDOW_S = 0.2  # paper: 0.2 s audio frames
+
+
+def normalize_audio(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """Per-Mel-bin standardisation of log-Mel (..., n_mels, frames)."""
+    return (x - mean[:, None]) / (std[:, None] + 1e-6)
+
+
+class ObservationEncoder:
+    """Raw observation -> ACTPolicy observation dict (unbatched numpy).
+
+    ``encode(image_rgb_by_camera: dict[str, (H, W, 3) uint8], state: (joints,), audio: int16 (samples, ch))``
+    where ``audio`` holds at least the last ``audio_window_s`` seconds, newest last.
+    """
+
+    def __init__(self, policy):
+        self.config = policy.config
+        fc = policy.feature_config
+        self.cameras = fc.get("cameras", [k.split(".")[-1] for k in self.config.image_keys])
+        self.image_size = tuple(fc.get("image_size", self.config.image_size))
+        self.use_audio = self.config.use_audio
+        if self.use_audio:
+            cfg = LogMelConfig(**fc["logmel"])
+            self.sample_rate = cfg.input_sample_rate or cfg.sample_rate
+            self.n_samples = int(round(fc.get("audio_window_s", AUDIO_WINDOW_S) * self.sample_rate))
+            self.logmel = LogMel(cfg)
+            self.mean = torch.tensor(fc["audio_mean"])
+            self.std = torch.tensor(fc["audio_std"])
+
+    def audio_features(self, audio: np.ndarray) -> np.ndarray:
+        """int16 (samples, channels), newest last -> normalised log-Mel float32 (1, n_mels, frames)."""
+        x = np.asarray(audio)
+        if x.ndim == 1:
+            x = x[:, None]
+        window = np.zeros((self.n_samples, x.shape[1]), np.int16)
+        take = x[-self.n_samples:]
+        window[self.n_samples - len(take):] = take
+        with torch.no_grad():
+            wav = torch.from_numpy(window.T.astype(np.float32)).mean(0, keepdim=True) / 32768.0
+            return normalize_audio(self.logmel(wav), self.mean, self.std).numpy()
+
+    def encode(self, images: dict, state: np.ndarray, audio: np.ndarray | None = None) -> dict:
+        import cv2
+
+        obs = {"observation.state": np.asarray(state, np.float32)}
+        for cam in self.cameras:
+            img = images[cam]
+            if img.shape[:2] != self.image_size:
+                img = cv2.resize(img, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_AREA)
+            obs[f"observation.images.{cam}"] = np.ascontiguousarray(img.transpose(2, 0, 1))
+        if self.use_audio:
+            if audio is None:
+                raise ValueError("this policy was trained with audio: pass the recent microphone samples")
+            obs["observation.audio"] = self.audio_features(audio)
+        return obs

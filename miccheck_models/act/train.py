@@ -1,0 +1,208 @@
+"""Train an ACT policy from a PolicyFrames view; single process or DistributedDataParallel (torchrun).
+
+Run folder:
+    config.json, model.safetensors, stats.safetensors   the policy (ACTPolicy.load), incl. feature settings
+    checkpoint.pt                                        last step: model, optimiser, history (for --resume)
+    train_config.json, history.json, loss.png            settings and loss curves
+
+Multi-GPU / multi-process: ``torchrun --nproc_per_node N -m miccheck_models.act.train --dataset D --out RUN``
+(gloo on CPU, NCCL on CUDA). Each process reads its own shard of frames (DistributedSampler).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+from tqdm.auto import tqdm
+
+from miccheck_data.features import LogMelConfig
+from miccheck_data.views import PolicyFrames
+
+from ..metrics import plot_curves
+from .config import ACTConfig
+from .model import ACT, make_optimizer
+from .policy import ACTPolicy, normalize_batch
+from .runtime import AUDIO_WINDOW_S, normalize_audio
+
+
+@dataclass
+class ACTTrainConfig:
+    steps: int = 3000
+    batch_size: int = 16
+    num_workers: int = 2
+    seed: int = 0
+    preset: str = "small"  # "small" (CPU tests, demo) or "paper"
+    use_audio: bool = True
+    camera: str | None = None  # default: every camera of the dataset
+    save_every: int = 500
+    log_every: int = 25
+    device: str = "cpu"
+    chunk_size: int | None = None  # None = the preset's
+    audio_window_s: float = AUDIO_WINDOW_S
+
+
+def _dist() -> tuple[int, int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not torch.distributed.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        torch.distributed.init_process_group(backend)
+    rank = torch.distributed.get_rank() if world > 1 else 0
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    return world, rank, local
+
+
+def build_config(view: PolicyFrames, tc: ACTTrainConfig) -> ACTConfig:
+    kw = dict(camera_names=tuple(view.cameras), image_size=tuple(view.image_shape()), state_dim=view.state_dim,
+              action_dim=view.action_dim, use_audio=tc.use_audio)
+    if tc.use_audio:
+        kw["audio_n_mels"] = view.audio_features.n_mels
+    if tc.chunk_size:
+        kw["chunk_size"] = tc.chunk_size
+    return ACTConfig.paper(**kw) if tc.preset == "paper" else ACTConfig.small(**kw)
+
+
+def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, resume: bool = False,
+              progress: bool = True) -> dict:
+    tc = tc or ACTTrainConfig()
+    world, rank, local = _dist()
+    device = torch.device(f"cuda:{local}" if tc.device == "cuda" else tc.device)
+    out = Path(out)
+    torch.manual_seed(tc.seed + rank)
+    np.random.seed(tc.seed + rank)
+
+    preset_chunk = tc.chunk_size or (100 if tc.preset == "paper" else 50)
+    audio_cfg = LogMelConfig.policy()
+    probe = PolicyFrames(dataset, chunk_size=1, audio=None)
+    image_size = (96, 128) if tc.preset == "small" and probe.image_shape()[0] > 128 else None
+    view = PolicyFrames(dataset, cameras=[tc.camera] if tc.camera else None, chunk_size=preset_chunk,
+                        audio="logmel" if tc.use_audio else None,
+                        audio_window=_audio_window(tc.audio_window_s),
+                        audio_features=LogMelConfig(**{**audio_cfg.to_dict(), "sample_rate": probe.episodes[0].audio().sample_rate})
+                        if tc.use_audio else None, image_size=image_size)
+    config = build_config(view, tc)
+    stats = view.stats()
+    feature_config = {"audio_window_s": tc.audio_window_s, "cameras": list(view.cameras),
+                      "image_size": list(view.image_shape()), "control_rate_hz": view.control_rate_hz}
+    if tc.use_audio:
+        feature_config["logmel"] = view.audio_features.to_dict()
+        feature_config["audio_mean"] = stats["observation.audio"]["mean"].tolist()
+        feature_config["audio_std"] = stats["observation.audio"]["std"].tolist()
+    policy_stats = {k: stats[k] for k in ("observation.state", "action")}
+
+    model = ACT(config).to(device)
+    opt = make_optimizer(model, config)
+    history = {"step": [], "loss": [], "l1": [], "kl": []}
+    step = 0
+    ckpt = out / "checkpoint.pt"
+    if resume and ckpt.exists():
+        state = torch.load(ckpt, map_location=device, weights_only=False)
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        history, step = state["history"], state["step"]
+    ddp = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
+
+    sampler = torch.utils.data.DistributedSampler(view, num_replicas=world, rank=rank, seed=tc.seed) if world > 1 else None
+    loader = DataLoader(view, batch_size=tc.batch_size, shuffle=sampler is None, sampler=sampler,
+                        num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
+                        generator=torch.Generator().manual_seed(tc.seed + step))
+    audio_mean = torch.tensor(feature_config.get("audio_mean", [0.0]))
+    audio_std = torch.tensor(feature_config.get("audio_std", [1.0]))
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "act": config.to_dict(),
+                                                           "dataset": str(dataset), "world_size": world}, indent=1))
+    bar = tqdm(total=tc.steps, initial=step, desc=f"train act ({'vision+audio' if tc.use_audio else 'vision only'})",
+               unit="step", disable=not progress or rank != 0)
+    t0, steps_run = time.perf_counter(), 0
+    epoch = 0
+    running = []
+    while step < tc.steps:
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+        for batch in loader:
+            if step >= tc.steps:
+                break
+            batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, torch.Tensor)}
+            batch = normalize_batch(batch, policy_stats)
+            if tc.use_audio:
+                batch["observation.audio"] = normalize_audio(batch["observation.audio"], audio_mean.to(device), audio_std.to(device))
+            ddp.train()
+            loss, parts = model.compute_loss(batch, forward=ddp)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
+            opt.step()
+            step += 1
+            steps_run += 1
+            running.append((float(loss.detach()), parts["l1"], parts["kl"]))
+            if step % tc.log_every == 0 or step == tc.steps:
+                arr = np.array(running)
+                history["step"].append(step)
+                history["loss"].append(float(arr[:, 0].mean()))
+                history["l1"].append(float(arr[:, 1].mean()))
+                history["kl"].append(float(arr[:, 2].mean()))
+                running = []
+                bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}")
+            bar.update(1)
+            if rank == 0 and (step % tc.save_every == 0 or step == tc.steps):
+                _save(out, model, config, policy_stats, feature_config, opt, history, step)
+        epoch += 1
+    bar.close()
+    elapsed = time.perf_counter() - t0
+    result = {"steps": step, "seconds": round(elapsed, 1), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
+              "final_loss": history["loss"][-1] if history["loss"] else None, "world_size": world}
+    if rank == 0:
+        (out / "history.json").write_text(json.dumps(history, indent=1))
+        plot_curves(history, out / "loss.png", x_label="step",
+                    title=f"ACT ({config.dim_model}-d, {'vision+audio' if tc.use_audio else 'vision only'})")
+        (out / "train_result.json").write_text(json.dumps(result, indent=1))
+    if world > 1:
+        torch.distributed.barrier()
+    return result
+
+
+def _audio_window(seconds: float):
+    from miccheck_data.windowing import WindowSpec
+
+    return WindowSpec(seconds, align="causal")
+
+
+def _save(out: Path, model, config, stats, feature_config, opt, history, step) -> None:
+    ACTPolicy(model, config, stats, feature_config, device=next(model.parameters()).device).save(out)
+    model.train()
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "history": history, "step": step},
+               out / "checkpoint.pt")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Train ACT (use with torchrun for several processes)")
+    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--preset", choices=("small", "paper"), default="small")
+    ap.add_argument("--no-audio", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--resume", action="store_true")
+    a = ap.parse_args(argv)
+    r = train_act(a.dataset, a.out, ACTTrainConfig(steps=a.steps, batch_size=a.batch_size, preset=a.preset,
+                                                    use_audio=not a.no_audio, num_workers=a.workers,
+                                                    device=a.device, seed=a.seed), resume=a.resume)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(json.dumps(r))
+    if torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
