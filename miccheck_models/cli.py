@@ -28,6 +28,31 @@ def cmd_eval_melcnn(args) -> int:
     return 0
 
 
+def cmd_train_act(args) -> int:
+    from .act.train import ACTTrainConfig, train_act
+
+    r = train_act(args.dataset, args.out, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size,
+                                                         preset=args.preset, use_audio=not args.no_audio,
+                                                         num_workers=args.workers, device=args.device,
+                                                         seed=args.seed, camera=args.camera), resume=args.resume)
+    print(f"trained {r['steps']} steps in {r['seconds']} s ({r['steps_per_s']} steps/s), final loss {r['final_loss']:.4f}")
+    print(f"policy: {args.out}; loss curves: {Path(args.out) / 'loss.png'}")
+    return 0
+
+
+def cmd_eval_act(args) -> int:
+    from .act.evaluate import evaluate_act_sim
+
+    if args.sim != "sound-sorting":
+        raise SystemExit(f"unknown simulation {args.sim!r}")
+    s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
+                         save_frames=not args.no_video)
+    for cond, rate in s["success_rate"].items():
+        print(f"  {cond:<10s} success {rate:.2f} ({s['successes'][cond]}/{args.episodes})")
+    print(f"overall {s['overall_success_rate']:.2f}; results: {Path(args.out or args.run) / 'eval_sound_sorting.json'}")
+    return 0
+
+
 def cmd_classify(args) -> int:
     from .melcnn.train import classify_file
 
@@ -88,6 +113,21 @@ def register(sub) -> None:
     m.add_argument("--resume", action="store_true")
     m.set_defaults(func=cmd_train_melcnn)
 
+    a = ts.add_parser("act", help="ACT policy (vision + audio + proprioception)")
+    a.add_argument("--dataset", required=True, type=Path)
+    a.add_argument("--out", required=True, type=Path)
+    a.add_argument("--steps", type=int, default=3000)
+    a.add_argument("--batch-size", type=int, default=16)
+    a.add_argument("--preset", choices=("small", "paper"), default="paper",
+                   help="paper: the paper's table (real training); small: CPU-sized for tests and demos")
+    a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
+    a.add_argument("--camera", help="train on this camera only (default: every camera)")
+    a.add_argument("--workers", type=int, default=2)
+    a.add_argument("--device", default="cpu", help="cpu or cuda (use torchrun -m miccheck_models.act.train for several GPUs)")
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--resume", action="store_true")
+    a.set_defaults(func=cmd_train_act)
+
     p = sub.add_parser("eval", help="evaluate a trained model")
     es = p.add_subparsers(dest="model", metavar="MODEL")
     es.required = True
@@ -98,6 +138,15 @@ def register(sub) -> None:
     m.add_argument("--all", action="store_true", help="every window of the dataset")
     m.add_argument("--out", type=Path)
     m.set_defaults(func=cmd_eval_melcnn)
+
+    a = es.add_parser("act")
+    a.add_argument("run", type=Path)
+    a.add_argument("--sim", default="sound-sorting", choices=("sound-sorting",))
+    a.add_argument("--episodes", type=int, default=10, help="episodes per condition")
+    a.add_argument("--seed", type=int, default=1000)
+    a.add_argument("--out", type=Path)
+    a.add_argument("--no-video", action="store_true")
+    a.set_defaults(func=cmd_eval_act)
 
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")
     p.add_argument("run", type=Path)

@@ -1,0 +1,68 @@
+"""ACT end to end at a tiny size: synth demos -> train (also two gloo processes) -> closed-loop eval."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from miccheck_models.act.evaluate import evaluate_act_sim
+from miccheck_models.act.policy import ACTPolicy
+from miccheck_models.act.runtime import ObservationEncoder
+from miccheck_models.act.train import ACTTrainConfig, train_act
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    from miccheck_data.sim.sound_sorting import write_demonstrations
+
+    root = tmp_path_factory.mktemp("ss") / "demos"
+    write_demonstrations(root, episodes=2, seed=0)
+    return root
+
+
+@pytest.mark.parametrize("use_audio", [True, False])
+def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio):
+    run = tmp_path / "run"
+    r = train_act(demos, run, ACTTrainConfig(steps=12, batch_size=4, num_workers=0, use_audio=use_audio,
+                                             save_every=6, log_every=3), progress=False)
+    assert r["steps"] == 12 and np.isfinite(r["final_loss"])
+    for name in ("config.json", "model.safetensors", "stats.safetensors", "loss.png", "history.json"):
+        assert (run / name).exists(), name
+    policy = ACTPolicy.load(run)
+    assert policy.config.use_audio is use_audio
+    enc = ObservationEncoder(policy)
+    obs = enc.encode({"front": np.zeros((96, 128, 3), np.uint8)}, np.zeros(6, np.float32),
+                     np.zeros((24_000, 1), np.int16) if use_audio else None)
+    assert policy.select_action(obs).shape == (6,)
+    s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=use_audio)
+    assert set(s["success_rate"]) == {"has_screw", "no_screw"}
+    saved = json.loads((run / "eval_sound_sorting.json").read_text())
+    assert saved["use_audio"] is use_audio
+    if use_audio:
+        assert (run / "rollout_has_screw.png").exists()
+
+
+def test_resume_continues(demos, tmp_path):
+    run = tmp_path / "run"
+    train_act(demos, run, ACTTrainConfig(steps=4, batch_size=4, num_workers=0, log_every=2), progress=False)
+    r = train_act(demos, run, ACTTrainConfig(steps=8, batch_size=4, num_workers=0, log_every=2), resume=True,
+                  progress=False)
+    assert r["steps"] == 8
+    assert json.loads((run / "history.json").read_text())["step"] == [2, 4, 6, 8]
+
+
+def test_two_gloo_processes_with_torchrun(demos, tmp_path):
+    run = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29531",
+                          "-m", "miccheck_models.act.train", "--dataset", str(demos), "--out", str(run),
+                          "--steps", "6", "--batch-size", "2", "--workers", "0"],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads((run / "train_result.json").read_text())
+    assert result["world_size"] == 2 and result["steps"] == 6
+    ACTPolicy.load(run)
