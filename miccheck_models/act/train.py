@@ -73,6 +73,9 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     tc = tc or ACTTrainConfig()
     world, rank, local = _dist()
     device = torch.device(f"cuda:{local}" if tc.device == "cuda" else tc.device)
+    if device.type == "cpu":
+        # Leave the cores the loader workers need: oversubscribed OpenMP threads spin and crawl.
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // world - tc.num_workers))
     out = Path(out)
     torch.manual_seed(tc.seed + rank)
     np.random.seed(tc.seed + rank)

@@ -72,9 +72,16 @@ def compute_features(model: MelCNN, view, indices, *, batch_size: int = 64, num_
     loader = DataLoader(view.subset(indices) if hasattr(view, "subset") else view, batch_size=batch_size,
                         num_workers=num_workers, shuffle=False)
     feats, labels = [], []
-    for x, y in tqdm(loader, desc=desc, leave=False, unit="batch"):
-        feats.append(model.frontend.logmel_of(x))
-        labels.append(y)
+    threads = torch.get_num_threads()
+    if num_workers:
+        # The workers need the cores; oversubscribed OpenMP threads spin and crawl.
+        torch.set_num_threads(max(1, threads - num_workers))
+    try:
+        for x, y in tqdm(loader, desc=desc, leave=False, unit="batch"):
+            feats.append(model.frontend.logmel_of(x))
+            labels.append(y)
+    finally:
+        torch.set_num_threads(threads)
     if not feats:
         return torch.zeros(0), torch.zeros(0, dtype=torch.long)
     return torch.cat(feats), torch.cat(labels)
