@@ -70,13 +70,22 @@ class _DecodeOnly(TorchDataset):
         return torch.from_numpy(np.ascontiguousarray(decode_jpeg(self.jpegs[i]).transpose(2, 0, 1)))
 
 
-def rate(loader, batches: int, key=None, warmup: int = 3) -> float:
-    it = iter(loader)
+def _batches(loader):
+    """Batches forever, epoch after epoch."""
+    while True:
+        yield from loader
+
+
+def rate(loader, batches: int, key=None, warmup: int = 3, work=None) -> float:
+    """Items per second over ``batches`` batches (after ``warmup``); ``work`` runs on each batch."""
+    it = _batches(loader)
     for _ in range(warmup):
         next(it)
     n, t0 = 0, time.perf_counter()
     for _ in range(batches):
         b = next(it)
+        if work is not None:
+            work(b)
         x = b[key] if key else b
         n += len(x[0]) if isinstance(x, (list, tuple)) else len(x)
     return n / (time.perf_counter() - t0)
@@ -113,15 +122,8 @@ def main() -> None:
         aw = AudioWindows(ds, window=WindowSpec(1.0, edge="drop"))
         front = FeatureFrontend(LogMelConfig.classification())
         al = DataLoader(aw, batch_size=64, shuffle=True, num_workers=2, generator=g, persistent_workers=True)
-        it = iter(al)
-        next(it)
-        n, t0 = 0, time.perf_counter()
         with torch.no_grad():
-            for _ in range(args.batches):
-                x, _ = next(it)
-                front.logmel_of(x)
-                n += len(x)
-        aw_rate = n / (time.perf_counter() - t0)
+            aw_rate = rate(al, args.batches, work=lambda b: front.logmel_of(b[0]))
         wav = torch.stack([aw[i][0][0].float() / 32768 for i in range(64)])
         window = torch.hann_window(2048)
         t0 = time.perf_counter()

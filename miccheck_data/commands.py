@@ -5,7 +5,7 @@ from pathlib import Path
 
 
 def cmd_synth_materials(args) -> int:
-    from .sim.materials import write_materials_dataset
+    from .sim.materials_dataset import write_materials_dataset
 
     ds = write_materials_dataset(args.out, seed=args.seed, takes_per_class=args.takes_per_class,
                                  duration_s=args.seconds)

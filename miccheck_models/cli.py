@@ -63,7 +63,7 @@ def cmd_classify(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from miccheck_data.sim.materials import write_materials_dataset
+    from miccheck_data.sim.materials_dataset import write_materials_dataset
 
     from .melcnn.train import TrainConfig, train_melcnn
 

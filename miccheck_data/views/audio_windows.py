@@ -63,7 +63,7 @@ class AudioWindows(TorchDataset):
     def __init__(self, source, *, window: WindowSpec = WindowSpec(1.0), label_key: str = "object",
                  sample_rate: int | None = None, mic: str | None = None, classes: list[str] | None = None,
                  where: dict | None = None, split: str | None = None, clip: bool = False,
-                 min_contact_s: float = 0.05, blank_label: str = BLANK):
+                 min_contact_s: float = 0.0, blank_label: str = BLANK):
         self.window = window
         self.label_key = label_key
         self.clip = clip
@@ -105,7 +105,7 @@ class AudioWindows(TorchDataset):
             for start, stop in self.window.tile(a.n_samples, a.sample_rate):
                 if intervals is not None and len(intervals):
                     overlap = np.clip(np.minimum(intervals[:, 1], stop) - np.maximum(intervals[:, 0], start), 0, None).sum()
-                    names.append(label if overlap >= min_contact_s * a.sample_rate else self.blank_label)
+                    names.append(label if overlap > min_contact_s * a.sample_rate else self.blank_label)
                 else:
                     names.append(label)
                 ep_idx.append(e)
