@@ -143,6 +143,7 @@ class EpisodeWriter:
         self._cameras = dict(cameras or {})
         self._robot = robot
         self._lock = threading.Lock()  # streams may be fed from several threads
+        self._flush_lock = threading.Lock()  # one flush at a time: resize-and-write must not interleave
         self._closed = False
         self._last_flush = time.monotonic()
 
@@ -341,6 +342,10 @@ class EpisodeWriter:
 
     def flush(self) -> None:
         """Write everything buffered so far and flush the file (about once a second)."""
+        with self._flush_lock:
+            self._flush()
+
+    def _flush(self) -> None:
         with self._lock:
             audio = {n: b for n, b in self._audio_buf.items()}
             self._audio_buf = {n: [] for n in self._audio}
