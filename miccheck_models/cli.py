@@ -154,6 +154,10 @@ def register(sub) -> None:
     p.add_argument("--hop", type=float, default=None, help="hop between windows in seconds (default: window length)")
     p.set_defaults(func=cmd_classify)
 
+    from .act.rollout import register_rollout
+
+    register_rollout(sub)
+
     p = sub.add_parser("demo", help="synthesise the material benchmark and train the Mel-CNN on it")
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
     p.add_argument("--seed", type=int, default=0)

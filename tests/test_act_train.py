@@ -66,3 +66,20 @@ def test_two_gloo_processes_with_torchrun(demos, tmp_path):
     result = json.loads((run / "train_result.json").read_text())
     assert result["world_size"] == 2 and result["steps"] == 6
     ACTPolicy.load(run)
+
+
+def test_rollout_through_the_recorder_stand_ins(demos, tmp_path):
+    run = tmp_path / "run"
+    train_act(demos, run, ACTTrainConfig(steps=2, batch_size=2, num_workers=0, log_every=1), progress=False)
+    out = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "rollout", str(run), str(tmp_path / "ro"), "--sim",
+                          "--sim-audio", "generator", "--seconds", "1.5", "--quiet"],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr[-2000:]
+    from miccheck_data import Dataset
+    from miccheck_data.validate import validate_path
+
+    ds = Dataset.open(tmp_path / "ro")
+    assert len(ds) == 1 and ds.entries[0]["labels"]["interaction"] == "rollout"
+    ep = ds.reader(0)
+    assert len(ep.robot) > 20 and ep.audio().n_samples > 48_000
+    assert validate_path(tmp_path / "ro") == []

@@ -1,6 +1,7 @@
 """Closed-loop evaluation of an ACT run in the simulated sound-sorting task."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -10,12 +11,20 @@ from .runtime import ObservationEncoder
 
 
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
-                     out: str | Path | None = None, save_frames: bool = True) -> dict:
-    """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video)."""
+                     out: str | Path | None = None, save_frames: bool = True,
+                     temporal_ensemble: float | None = None) -> dict:
+    """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video).
+
+    ``temporal_ensemble``: run with ACT's temporal ensembling (coefficient, e.g. 0.01: a chunk is
+    predicted every step and all predictions for a step are averaged) instead of the run's setting.
+    """
     from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
 
     run = Path(run)
     policy = ACTPolicy.load(run)
+    if temporal_ensemble is not None:
+        policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=temporal_ensemble, n_action_steps=1)
+        policy.reset()
     enc = ObservationEncoder(policy)
     cam = enc.cameras[0]
     latency = []
@@ -35,6 +44,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     frames = res.pop("frames", {})
     summary = {
         "run": str(run), "use_audio": policy.config.use_audio, "seed": seed,
+        "temporal_ensemble_coeff": policy.config.temporal_ensemble_coeff,
+        "n_action_steps": policy.config.n_action_steps,
         "episodes_per_condition": episodes_per_condition,
         "success_rate": res["success_rate"], "overall_success_rate": res["overall_success_rate"],
         "successes": res["successes"], "outcomes": res["outcomes"],
