@@ -7,12 +7,15 @@ from pathlib import Path
 
 
 def cmd_train_melcnn(args) -> int:
-    from .melcnn.train import TrainConfig, train_melcnn
+    from .melcnn.train import TrainConfig, model_config_for, train_melcnn
 
     tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
                      val_fraction=args.val_fraction, label_key=args.label_key, clip=args.clip,
-                     num_workers=args.workers, train_split=args.train_split, val_split=args.val_split)
-    m = train_melcnn(args.dataset, args.out, train_cfg=tc, resume=args.resume)
+                     num_workers=args.workers, train_split=args.train_split, val_split=args.val_split,
+                     augment=args.augment)
+    model_cfg = model_config_for(args.dataset, label_key=args.label_key,
+                                 channels=tuple(int(c) for c in args.channels.split(",")), kernel_size=args.kernel_size)
+    m = train_melcnn(args.dataset, args.out, train_cfg=tc, model_cfg=model_cfg, resume=args.resume)
     print(f"validation accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
     print(f"confusion matrix: {Path(args.out) / 'confusion.png'}; metrics: {Path(args.out) / 'metrics.json'}")
     return 0
@@ -109,6 +112,9 @@ def register(sub) -> None:
     m.add_argument("--val-split", default="test")
     m.add_argument("--label-key", default="object")
     m.add_argument("--clip", action="store_true", help="one window per episode (short clips)")
+    m.add_argument("--augment", action="store_true", help="random time shifts and SpecAugment-style masks")
+    m.add_argument("--channels", default="16,32,64", help="widths of the three Conv-BN-ReLU blocks")
+    m.add_argument("--kernel-size", type=int, default=3)
     m.add_argument("--workers", type=int, default=2)
     m.add_argument("--resume", action="store_true")
     m.set_defaults(func=cmd_train_melcnn)

@@ -48,6 +48,7 @@ class TrainConfig:
     num_workers: int = 2
     label_key: str = "object"
     clip: bool = False
+    augment: bool = False  # random time shift + one time and one Mel-band mask per training example
     device: str = "cpu"
 
 
@@ -56,6 +57,13 @@ def default_features(sample_rate: int) -> LogMelConfig:
     n_fft = 2 ** int(round(math.log2(sample_rate * 2048 / 48_000)))
     return LogMelConfig(sample_rate=sample_rate, n_fft=n_fft, hop_length=n_fft // 2,
                         n_mels=64 if sample_rate >= 16_000 else 40)
+
+
+def model_config_for(dataset, **overrides) -> MelCNNConfig:
+    """Default model settings for a dataset: features scaled to its highest audio sample rate."""
+    ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
+    rate = max(a["sample_rate"] for e in ds.entries for a in e["audio"].values())
+    return MelCNNConfig(features=default_features(rate), **overrides)
 
 
 def make_view(dataset, model_cfg: MelCNNConfig, *, clip: bool = False, classes=None) -> AudioWindows:
@@ -96,6 +104,28 @@ def predict(model: MelCNN, feats: torch.Tensor, batch_size: int = 256) -> torch.
     return torch.cat(out) if out else torch.zeros(0, model.config.n_classes)
 
 
+def augment_features(x: torch.Tensor, gen: torch.Generator, *, max_shift: float = 0.1,
+                     time_mask: float = 0.1, freq_mask: float = 0.15) -> torch.Tensor:
+    """SpecAugment-style augmentation of un-normalised log-Mel (B, 1, n_mels, frames), on a copy.
+
+    A random circular time shift (up to ``max_shift`` of the window) moves events within the
+    window; one time band and one Mel band per example are set to the example's floor.
+    """
+    b, _, n_mels, n_frames = x.shape
+    out = x.clone()
+    shifts = torch.randint(-int(max_shift * n_frames), int(max_shift * n_frames) + 1, (b,), generator=gen)
+    floor = x.amin(dim=(1, 2, 3))
+    for i in range(b):
+        out[i] = torch.roll(out[i], int(shifts[i]), dims=-1)
+        t = int(torch.randint(0, max(1, int(time_mask * n_frames)) + 1, (1,), generator=gen))
+        t0 = int(torch.randint(0, n_frames - t + 1, (1,), generator=gen))
+        f = int(torch.randint(0, max(1, int(freq_mask * n_mels)) + 1, (1,), generator=gen))
+        f0 = int(torch.randint(0, n_mels - f + 1, (1,), generator=gen))
+        out[i, :, :, t0:t0 + t] = floor[i]
+        out[i, :, f0:f0 + f, :] = floor[i]
+    return out
+
+
 def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = None,
                  model_cfg: MelCNNConfig | None = None, resume: bool = False, progress: bool = True) -> dict:
     """Train on ``dataset`` (folder or Dataset) into run folder ``out``; returns the validation metrics."""
@@ -106,8 +136,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     np.random.seed(tc.seed)
     ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
     if model_cfg is None:
-        rate = max(e["audio"][next(iter(e["audio"]))]["sample_rate"] for e in ds.entries)
-        model_cfg = MelCNNConfig(features=default_features(rate), label_key=tc.label_key)
+        model_cfg = model_config_for(ds, label_key=tc.label_key)
     view = make_view(ds, model_cfg, clip=tc.clip)
     model_cfg.class_names = list(view.classes)
     split = view.split(tc.split, val_fraction=tc.val_fraction, seed=tc.seed,
@@ -152,7 +181,8 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             idx = perm[i:i + tc.batch_size]
             if len(idx) < 2:  # BatchNorm needs more than one example
                 continue
-            feats = model.frontend.norm(x_tr[idx])
+            batch = augment_features(x_tr[idx], gen) if tc.augment else x_tr[idx]
+            feats = model.frontend.norm(batch)
             logits = model.classify_features(feats)
             loss = loss_fn(logits, y_tr[idx])
             opt.zero_grad(set_to_none=True)
