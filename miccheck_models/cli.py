@@ -37,7 +37,8 @@ def cmd_train_act(args) -> int:
     r = train_act(args.dataset, args.out, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size,
                                                          preset=args.preset, use_audio=not args.no_audio,
                                                          num_workers=args.workers, device=args.device,
-                                                         seed=args.seed, camera=args.camera), resume=args.resume)
+                                                         seed=args.seed, camera=args.camera,
+                                                         audio_window_s=args.audio_window), resume=args.resume)
     print(f"trained {r['steps']} steps in {r['seconds']} s ({r['steps_per_s']} steps/s), final loss {r['final_loss']:.4f}")
     print(f"policy: {args.out}; loss curves: {Path(args.out) / 'loss.png'}")
     return 0
@@ -128,6 +129,7 @@ def register(sub) -> None:
                    help="paper: the paper's table (real training); small: CPU-sized for tests and demos")
     a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
     a.add_argument("--camera", help="train on this camera only (default: every camera)")
+    a.add_argument("--audio-window", type=float, default=0.2, help="seconds of audio per observation (paper: 0.2)")
     a.add_argument("--workers", type=int, default=2)
     a.add_argument("--device", default="cpu", help="cpu or cuda (use torchrun -m miccheck_models.act.train for several GPUs)")
     a.add_argument("--seed", type=int, default=0)
