@@ -58,3 +58,81 @@ def register(sub) -> None:
     p.add_argument("--label-key", default="object", help="label key for an unnamed group or folder names")
     p.add_argument("--test-regex", help="files whose name matches form the 'test' split, the rest 'train'")
     p.set_defaults(func=cmd_import_wav)
+
+    _register_hub(sub)
+
+
+# ---------------------------------------------------------------- Hugging Face Hub and LeRobot (miccheck_data.hub)
+def cmd_export_hf(args) -> int:
+    from .hub.export import export_hf
+
+    meta = export_hf(args.dataset, args.out, license=args.license, shard_mb=args.shard_mb,
+                     frame_images=not args.no_frame_images)
+    configs = ", ".join(f"{k} ({v['rows']} rows)" for k, v in meta["configs"].items())
+    print(f"wrote a Hub dataset folder of {meta['episodes']} episodes to {args.out}: {configs}")
+    print(f"load a config with datasets.load_dataset({str(args.out)!r}, {next(iter(meta['configs']))!r})")
+    return 0
+
+
+def cmd_export_lerobot(args) -> int:
+    from .hub.lerobot import export_lerobot
+
+    r = export_lerobot(args.dataset, args.out)
+    info = r["info"]
+    print(f"wrote a LeRobotDataset {info['codebase_version']} to {args.out}: {info['total_episodes']} episodes, "
+          f"{info['total_frames']} frames at {info['fps']} fps"
+          + (f"; skipped {len(r['skipped'])} episodes without a robot stream" if r["skipped"] else ""))
+    return 0
+
+
+def cmd_import_hf(args) -> int:
+    from .hub.importer import import_hf
+
+    ds = import_hf(args.source, args.out, revision=args.revision)
+    print(f"imported {len(ds)} episodes into {ds.root}")
+    return 0
+
+
+def cmd_publish(args) -> int:
+    from .hub.publish import publish_dataset
+
+    r = publish_dataset(args.dataset, args.repo_id, private=args.private, revision=args.revision,
+                        license=args.license, shard_mb=args.shard_mb)
+    print(f"published {r['episodes']} episodes to {r['url']} ({r['revision']} at {r['commit'][:12]}, tag {r['tag']})")
+    return 0
+
+
+def _register_hub(sub) -> None:
+    p = sub.add_parser("export", help="export a dataset for the Hugging Face Hub or LeRobot")
+    es = p.add_subparsers(dest="what", metavar="FORMAT")
+    es.required = True
+    h = es.add_parser("hf", help="a Hub dataset folder: Parquet configs episodes, frames, <camera>_frames + card")
+    h.add_argument("dataset", type=Path)
+    h.add_argument("out", type=Path)
+    h.add_argument("--license", default="cc-by-4.0")
+    h.add_argument("--shard-mb", type=float, default=256.0, help="size of each Parquet shard")
+    h.add_argument("--no-frame-images", action="store_true",
+                   help="leave the frames config's images out (the <camera>_frames configs hold every frame)")
+    h.set_defaults(func=cmd_export_hf)
+    lr = es.add_parser("lerobot", help="the LeRobotDataset v3.0 layout (videos at the control rate, audio side folder)")
+    lr.add_argument("dataset", type=Path)
+    lr.add_argument("out", type=Path)
+    lr.set_defaults(func=cmd_export_lerobot)
+
+    p = sub.add_parser("import", help="rebuild episode files from a shared copy")
+    isub = p.add_subparsers(dest="what", metavar="FORMAT")
+    isub.required = True
+    h = isub.add_parser("hf", help="from a `miccheck export hf` folder or a Hub dataset repo id")
+    h.add_argument("source", help="a folder or a Hub repo id (owner/name)")
+    h.add_argument("out", type=Path)
+    h.add_argument("--revision", help="branch, tag or commit of a Hub repo")
+    h.set_defaults(func=cmd_import_hf)
+
+    p = sub.add_parser("publish", help="upload a dataset to the Hugging Face Hub (token: HF_TOKEN or `hf auth login`)")
+    p.add_argument("dataset", type=Path)
+    p.add_argument("repo_id", help="owner/name of the dataset repo (created if needed)")
+    p.add_argument("--private", action="store_true")
+    p.add_argument("--revision", help="branch to upload to (created if needed; default main)")
+    p.add_argument("--license", default="cc-by-4.0")
+    p.add_argument("--shard-mb", type=float, default=256.0)
+    p.set_defaults(func=cmd_publish)

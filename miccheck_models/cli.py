@@ -94,6 +94,32 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_rollout(args) -> int:
+    from .act.rollout import cmd_rollout
+
+    return cmd_rollout(args)
+
+
+def register_rollout(sub) -> None:
+    p = sub.add_parser("rollout", help="run a trained ACT policy on the follower arm and record it")
+    p.add_argument("run", help="ACT run folder")
+    p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (paper: 50)")
+    p.add_argument("--reset-seconds", type=float, default=1.0)
+    p.add_argument("--condition", default="", help="label stored with each rollout")
+    p.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
+                   help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
+    p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`)")
+    p.add_argument("--mic-name", default=None)
+    p.add_argument("--sim", action="store_true", help="use the simulated stand-ins")
+    p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_rollout)
+
+
 def register(sub) -> None:
     p = sub.add_parser("train", help="train a model from a dataset")
     ts = p.add_subparsers(dest="model", metavar="MODEL")
@@ -162,9 +188,11 @@ def register(sub) -> None:
     p.add_argument("--hop", type=float, default=None, help="hop between windows in seconds (default: window length)")
     p.set_defaults(func=cmd_classify)
 
-    from .act.rollout import register_rollout
-
     register_rollout(sub)
+
+    from .hub import register as register_hub
+
+    register_hub(sub)
 
     p = sub.add_parser("demo", help="synthesise the material benchmark and train the Mel-CNN on it")
     p.add_argument("--out", type=Path, default=Path("runs/demo"))

@@ -134,7 +134,8 @@ def model_card(run: str | Path, repo_id: str, *, license: str = "apache-2.0") ->
         for pic in sorted(p.name for p in run.glob("*.png")):
             lines += [f"![{pic}]({pic})", ""]
         lines += ["## Use", "", "```python", "from miccheck_models.hub import pull_model",
-                  "from miccheck_models.act.policy import ACTPolicy", "from miccheck_models.act.runtime import ObservationEncoder", "",
+                  "from miccheck_models.act.policy import ACTPolicy",
+                  "from miccheck_models.act.runtime import ObservationEncoder", "",
                   f"policy = ACTPolicy.load(pull_model({repo_id!r}))",
                   "encoder = ObservationEncoder(policy)   # camera RGB, joints, recent pin-mic samples -> observation",
                   "```"]

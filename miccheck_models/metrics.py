@@ -35,16 +35,14 @@ def classification_metrics(y_true, y_pred, class_names: list[str]) -> dict:
 
 def plot_confusion(metrics: dict, path: str | Path, title: str = "") -> Path:
     """Row-normalised confusion matrix with class names and every cell labelled."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: leaves a notebook's backend alone
 
     names = metrics["class_names"]
     cm = np.asarray(metrics["confusion_normalized"])
     k = len(names)
     size = max(5.0, 0.6 * k + 2.5)
-    fig, ax = plt.subplots(figsize=(size + 1, size))
+    fig = Figure(figsize=(size + 1, size))
+    ax = fig.subplots()
     im = ax.imshow(cm, vmin=0, vmax=1, cmap="Blues")
     ax.set_xticks(range(k), [n.replace("_", " ") for n in names], rotation=45, ha="right")
     ax.set_yticks(range(k), [n.replace("_", " ") for n in names])
@@ -59,21 +57,18 @@ def plot_confusion(metrics: dict, path: str | Path, title: str = "") -> Path:
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return Path(path)
 
 
 def plot_curves(history: dict[str, list[float]], path: str | Path, *, x_label: str = "epoch", title: str = "") -> Path:
     """One panel per kind of curve: losses together, accuracies together."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     loss_keys = [k for k in history if "loss" in k or k in ("l1", "kl")]
     other = [k for k in history if k not in loss_keys and k != x_label]
     panels = [p for p in (loss_keys, other) if p]
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
+    fig = Figure(figsize=(5.5 * len(panels), 4))
+    axes = fig.subplots(1, len(panels), squeeze=False)
     x = history.get(x_label)
     for ax, keys in zip(axes[0], panels):
         for key in keys:
@@ -86,5 +81,4 @@ def plot_curves(history: dict[str, list[float]], path: str | Path, *, x_label: s
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return Path(path)

@@ -11,6 +11,10 @@ from ..reader import EpisodeReader
 def resolve_episodes(source, where: dict | None = None, split: str | None = None) -> list[EpisodeReader]:
     """Episode readers for ``source``, filtered by label values (``where``) and a manifest split."""
     where = where or {}
+    from ..hub.episodes import hub_episodes, is_hub_source  # Hugging Face `datasets` copies (miccheck export hf)
+
+    if is_hub_source(source):
+        return hub_episodes(source, where, split)
     if isinstance(source, (str, Path)) and Path(source).is_dir():
         source = Dataset.open(source)
     if isinstance(source, Dataset):

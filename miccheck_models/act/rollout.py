@@ -94,23 +94,3 @@ def cmd_rollout(args) -> int:
     saved = [r for r in results if r.saved]
     print(f"recorded {len(saved)} rollout(s) into {args.out}; the policy chose {source.calls} actions", file=sys.stderr)
     return 0 if len(saved) == args.episodes else 1
-
-
-def register_rollout(sub) -> None:
-    p = sub.add_parser("rollout", help="run a trained ACT policy on the follower arm and record it")
-    p.add_argument("run", help="ACT run folder")
-    p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
-    p.add_argument("--episodes", type=int, default=1)
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (paper: 50)")
-    p.add_argument("--reset-seconds", type=float, default=1.0)
-    p.add_argument("--condition", default="", help="label stored with each rollout")
-    p.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
-                   help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
-    p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`)")
-    p.add_argument("--mic-name", default=None)
-    p.add_argument("--sim", action="store_true", help="use the simulated stand-ins")
-    p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=cmd_rollout)

@@ -1,0 +1,756 @@
+"""The views' episode interface over a Hugging Face ``datasets`` copy of a MicCheck export.
+
+``AudioWindows`` and ``PolicyFrames`` read episodes through a small interface (labels, episode_id,
+control_rate_hz, audio(name), camera(name), robot, events(), ...). ``HubEpisode`` provides it from the
+configs written by ``miccheck export hf``, so the views accept what ``datasets.load_dataset`` returns::
+
+    from datasets import load_dataset
+    AudioWindows(load_dataset(folder, "episodes", split="train"))     # exact audio + contact events
+    PolicyFrames(load_dataset(folder, "frames", split="train"))       # one sample per control frame
+    PolicyFrames(HubEpisodes.open(folder))                            # every config, joined per episode
+
+What each config gives:
+
+* ``episodes``: labels, splits, events, and every microphone with its capture-block table (exact
+  sample <-> time conversions, like ``EpisodeReader``). No robot or cameras on its own.
+* ``frames``: robot state/action/time, the per-frame images (a camera then shows the captures that
+  some control frame uses, which is all ``PolicyFrames`` asks for) and the first microphone, rebuilt
+  from the per-frame samples. Sample <-> time conversions are exact at control-frame times (what
+  ``PolicyFrames`` uses) and follow the nominal rate between them; no events.
+* ``<camera>_frames``: every frame of that camera with its time.
+
+Several configs (a list, a dict, or ``HubEpisodes(episodes=..., frames=..., cameras=...)``) are joined
+by ``episode_index``: audio and events from ``episodes``, joints from ``frames``, cameras from the
+camera configs (else from ``frames``). Samples decode exactly as from the episode files: JPEG with the
+same OpenCV decoder, audio from FLAC (lossless).
+
+``stream_audio_windows`` / ``StreamingAudioWindows`` yield ``AudioWindows`` items from
+``load_dataset(folder, "episodes", streaming=True)``, one episode at a time.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import schema
+from ..errors import DatasetError, EpisodeFormatError
+from ..reader import Event, decode_jpeg
+from ._common import EPISODES_CONFIG, FRAMES_CONFIG, SPLIT, attrs_from_json, decode_audio
+
+__all__ = ["HubEpisode", "HubEpisodes", "hub_episodes", "is_hub_source", "stream_audio_windows",
+           "StreamingAudioWindows"]
+
+
+def _is_hf(obj) -> bool:
+    return type(obj).__module__.split(".")[0] == "datasets"
+
+
+def _one_split(obj):
+    """A ``DatasetDict`` / ``IterableDatasetDict`` -> its ``train`` split (or its only one)."""
+    if isinstance(obj, dict) and _is_hf(obj):
+        if SPLIT in obj:
+            return obj[SPLIT]
+        if len(obj) == 1:
+            return next(iter(obj.values()))
+        raise DatasetError(None, "split", f"pass one split of the dataset ({', '.join(obj)})")
+    return obj
+
+
+def _columns(ds) -> set:
+    names = getattr(ds, "column_names", None)
+    if names is None and getattr(ds, "features", None) is not None:
+        names = list(ds.features)
+    return set(names or [])
+
+
+def _kind(ds) -> str:
+    cols = _columns(ds)
+    if "audio_streams" in cols:
+        return EPISODES_CONFIG
+    if "observation.state" in cols:
+        return FRAMES_CONFIG
+    if {"camera", "image", "time_ns"} <= cols:
+        return "camera"
+    raise DatasetError(None, "columns", "not a config of a MicCheck export (expected the episodes, frames or "
+                                        f"<camera>_frames config; found columns {sorted(cols)[:8]})")
+
+
+def _arrow(ds):
+    """The dataset formatted as Arrow (no image or audio decoding, dtypes kept); formatting once is ~100x
+    cheaper than formatting per access."""
+    return ds if (getattr(ds, "format", None) or {}).get("type") == "arrow" else ds.with_format("arrow")
+
+
+def _rows(ds, lo: int, hi: int):
+    """Rows ``[lo, hi)`` as an Arrow table."""
+    return _arrow(ds)[lo:hi]
+
+
+def _np(col, dtype=None) -> np.ndarray:
+    arr = col.combine_chunks() if hasattr(col, "combine_chunks") else col
+    out = arr.to_numpy(zero_copy_only=False)
+    return out if dtype is None else np.asarray(out, dtype=dtype)
+
+
+def _list2d(col, dtype) -> np.ndarray:
+    arr = col.combine_chunks() if hasattr(col, "combine_chunks") else col
+    values = np.asarray(arr.flatten().to_numpy(zero_copy_only=False), dtype=dtype)
+    return values.reshape(len(arr), -1) if len(arr) else values.reshape(0, 0)
+
+
+# ------------------------------------------------------------------------------------------ streams
+class HubAudioStream:
+    """One microphone: the ``AudioStream`` interface over decoded samples and a block table or frame index."""
+
+    def __init__(self, episode: "HubEpisode", name: str, sample_rate: int, channels: int, n_samples: int,
+                 loader, *, blocks: np.ndarray | None = None, frame_times=None, frame_samples=None, device=None):
+        self._episode = episode
+        self.name = name
+        self.sample_rate = int(sample_rate)
+        self.channels = int(channels)
+        self.n_samples = int(n_samples)
+        self.device = device or {}
+        self._loader = loader
+        self._pcm = None
+        self._blocks = blocks
+        self._ft = None if frame_times is None else np.asarray(frame_times, np.int64)
+        self._fs = None if frame_samples is None else np.asarray(frame_samples, np.int64)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_pcm"] = None  # decoded again in each worker
+        return state
+
+    def _samples(self) -> np.ndarray:
+        if self._pcm is None:
+            pcm = self._loader()
+            if pcm.shape != (self.n_samples, self.channels):
+                raise EpisodeFormatError(self._episode.path, f"audio/{self.name}",
+                                         f"decoded {pcm.shape}, expected ({self.n_samples}, {self.channels})")
+            self._pcm = pcm
+        return self._pcm
+
+    @property
+    def blocks(self) -> np.ndarray:
+        if self._blocks is not None:
+            return self._blocks
+        # Frames-only copy: one pseudo-block per control frame (plus the samples before the first).
+        starts = np.concatenate([[0], self._fs]) if len(self._fs) and self._fs[0] > 0 else self._fs
+        starts = np.unique(starts)
+        out = np.zeros(len(starts), dtype=schema.BLOCK_DTYPE)
+        out["first_sample"] = starts
+        out["host_time_ns"] = self.time_of(starts)
+        out["n_samples"] = np.diff(np.append(starts, self.n_samples))
+        return out
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.sample_rate
+
+    @property
+    def gaps(self) -> np.ndarray:
+        b = self.blocks
+        return b[(b["flags"] & (schema.BLOCK_OVERFLOW | schema.BLOCK_GAP)) != 0]
+
+    def read(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        stop = self.n_samples if stop is None else stop
+        n = max(0, stop - start)
+        lo, hi = max(0, start), min(self.n_samples, stop)
+        pcm = self._samples()
+        if lo == start and hi == stop:
+            return pcm[lo:hi].copy()
+        out = np.zeros((n, self.channels), dtype=np.int16)
+        if hi > lo:
+            out[lo - start: hi - start] = pcm[lo:hi]
+        return out
+
+    def time_of(self, index) -> np.ndarray:
+        if self._blocks is not None:
+            return schema.sample_times_ns(self._blocks, self.sample_rate, index)
+        i = np.asarray(index, dtype=np.int64)
+        g = np.searchsorted(self._fs, i, side="right") - 1
+        gc = np.clip(g, 0, len(self._fs) - 1)
+        offset = i - self._fs[gc]
+        after = self._ft[gc] + (offset * 1_000_000_000) // self.sample_rate
+        before = self._ft[0] - ((-offset) * 1_000_000_000 + self.sample_rate - 1) // self.sample_rate
+        return np.where(g < 0, before, after)
+
+    def index_at(self, t_ns) -> np.ndarray:
+        if self._blocks is not None:
+            return schema.samples_before_ns(self._blocks, self.sample_rate, t_ns)
+        t = np.asarray(t_ns, dtype=np.int64)
+        sr = self.sample_rate
+        f = np.searchsorted(self._ft, t, side="right") - 1
+        fc = np.clip(f, 0, len(self._ft) - 1)
+        nxt = np.append(self._fs[1:], self.n_samples)[fc]
+        dt = t - self._ft[fc]
+        inside = np.clip(self._fs[fc] + (-((-dt * sr) // 1_000_000_000)), self._fs[fc], nxt)
+        before = np.clip(self._fs[0] - ((self._ft[0] - t) * sr) // 1_000_000_000, 0, self._fs[0])
+        return np.where(f < 0, before, inside)
+
+    def slice_time(self, t0_ns: int, t1_ns: int) -> np.ndarray:
+        return self.read(int(self.index_at(t0_ns)), int(self.index_at(t1_ns)))
+
+    def window_ending_at(self, t_ns: int, n_samples: int) -> np.ndarray:
+        end = int(self.index_at(t_ns))
+        return self.read(end - n_samples, end)
+
+
+class HubCameraStream:
+    """One camera: ``time_ns`` per frame, ``frame(i)`` decoded to RGB uint8 like ``CameraStream``."""
+
+    def __init__(self, episode: "HubEpisode", name: str, time_ns: np.ndarray, payload, *, width=None, height=None,
+                 fps=0.0, encoding="jpeg"):
+        self._episode = episode
+        self.name = name
+        self.time_ns = np.asarray(time_ns, np.int64)
+        self._payload = payload  # i -> stored bytes
+        self.fps = float(fps or 0.0)
+        self.encoding = encoding
+        if (width is None or height is None) and len(self.time_ns):
+            h, w = self.frame(0).shape[:2]
+            width, height = w, h
+        self.width, self.height = int(width or 0), int(height or 0)
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def frame_bytes(self, i: int) -> bytes:
+        if self.encoding != "jpeg":
+            raise EpisodeFormatError(self._episode.path, f"cameras/{self.name}/frames", "raw camera has no JPEG bytes")
+        return self._payload(i)
+
+    def frame(self, i: int) -> np.ndarray:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"{self._episode.path}: cameras/{self.name}: frame {i} of {len(self)}")
+        try:
+            return decode_jpeg(self._payload(i % len(self)))  # OpenCV decodes the PNG of raw cameras too
+        except ValueError:
+            raise EpisodeFormatError(self._episode.path, f"cameras/{self.name}/frames[{i}]",
+                                     "image data does not decode") from None
+
+    def index_at(self, t_ns) -> np.ndarray:
+        return np.searchsorted(self.time_ns, t_ns, side="right") - 1
+
+
+class HubRobotStream:
+    def __init__(self, time_ns, state, action, *, joint_names=(), action_names=(), state_units="", action_units=""):
+        self.time_ns = np.asarray(time_ns, np.int64)
+        self._state = np.asarray(state, np.float32)
+        self._action = np.asarray(action, np.float32)
+        self.joint_names = list(joint_names)
+        self.action_names = list(action_names or joint_names)
+        self.state_units, self.action_units = state_units, action_units
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def state(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        return self._state[start: len(self) if stop is None else stop].copy()
+
+    def action(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        return self._action[start: len(self) if stop is None else stop].copy()
+
+    def index_at(self, t_ns) -> np.ndarray:
+        return np.searchsorted(self.time_ns, t_ns, side="right") - 1
+
+
+# ------------------------------------------------------------------------------------------ episode
+class HubEpisode:
+    """One episode of a Hub copy, with the ``EpisodeReader`` interface the views use."""
+
+    def __init__(self, *, episode_id: str, labels: dict, control_rate_hz: float, path: str, index: int,
+                 task: str = "", success=None, splits=(), attrs: dict | None = None):
+        self.episode_id = episode_id
+        self.labels = labels
+        self.control_rate_hz = float(control_rate_hz)
+        self.path = path
+        self.episode_index = int(index)
+        self.task = task
+        self.success = success
+        self.splits = list(splits or [])
+        self.attrs = attrs or {}
+        self._audio: dict[str, HubAudioStream] = {}
+        self._cameras: dict[str, HubCameraStream] = {}
+        self._camera_factories: dict = {}
+        self._robot: HubRobotStream | None = None
+        self._robot_factory = None
+        self._events: list[Event] = []
+
+    # the reader interface -------------------------------------------------------------------------
+    @property
+    def audio_names(self) -> list[str]:
+        return list(self._audio)
+
+    @property
+    def camera_names(self) -> list[str]:
+        return sorted(self._camera_factories)
+
+    @property
+    def has_robot(self) -> bool:
+        return self._robot_factory is not None
+
+    def audio(self, name: str | None = None) -> HubAudioStream:
+        if name is None:
+            if not self._audio:
+                raise EpisodeFormatError(self.path, "audio", "episode has no audio stream in this copy")
+            name = next(iter(self._audio))
+        if name not in self._audio:
+            raise EpisodeFormatError(self.path, f"audio/{name}", "no such audio stream in this copy")
+        return self._audio[name]
+
+    def camera(self, name: str | None = None) -> HubCameraStream:
+        if name is None:
+            if not self._camera_factories:
+                raise EpisodeFormatError(self.path, "cameras", "episode has no camera in this copy")
+            name = self.camera_names[0]
+        if name not in self._camera_factories:
+            raise EpisodeFormatError(self.path, f"cameras/{name}", "no such camera in this copy")
+        if name not in self._cameras:
+            self._cameras[name] = self._camera_factories[name]()
+        return self._cameras[name]
+
+    @property
+    def robot(self) -> HubRobotStream:
+        if self._robot_factory is None:
+            raise EpisodeFormatError(self.path, "robot", "episode has no robot stream in this copy "
+                                                         "(the frames config holds it)")
+        if self._robot is None:
+            self._robot = self._robot_factory()
+        return self._robot
+
+    def events(self, kind: str | None = None) -> list[Event]:
+        return [e for e in self._events if kind is None or e.kind == kind]
+
+    def time_range_ns(self):
+        lo, hi = [], []
+        for a in self._audio.values():
+            if a.n_samples:
+                lo.append(int(a.time_of(0)))
+                hi.append(int(a.time_of(a.n_samples - 1)))
+        for name in self.camera_names:
+            t = self.camera(name).time_ns
+            if len(t):
+                lo.append(int(t[0]))
+                hi.append(int(t[-1]))
+        if self.has_robot and len(self.robot):
+            lo.append(int(self.robot.time_ns[0]))
+            hi.append(int(self.robot.time_ns[-1]))
+        return (min(lo), max(hi)) if lo else None
+
+    @property
+    def duration_s(self) -> float:
+        r = self.time_range_ns()
+        return 0.0 if r is None else (r[1] - r[0]) / 1e9
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_cameras"] = {}
+        state["_robot"] = None
+        return state
+
+    def __repr__(self) -> str:
+        return f"HubEpisode({self.episode_id!r}, labels={self.labels})"
+
+    # building -------------------------------------------------------------------------------------
+    @classmethod
+    def from_episode_row(cls, row: dict, *, source: str = "hub") -> "HubEpisode":
+        """An episode from one row of the ``episodes`` config (a dict, as ``datasets`` yields it)."""
+        raw_attrs = attrs_from_json(row.get("attrs") or "", where=f"{source}/attrs")
+        ep = cls(episode_id=row["episode_id"], labels=json.loads(row["labels"]),
+                 control_rate_hz=row["control_rate_hz"], path=f"{source}#{row['episode_id']}",
+                 index=row["episode_index"], task=row.get("task", ""), success=row.get("success"),
+                 splits=row.get("splits") or [], attrs={k: (v.item() if hasattr(v, "item") else v)
+                                                        for k, v in raw_attrs.items()})
+        audio_col = row.get("audio")
+        for k, s in enumerate(row.get("audio_streams") or []):
+            if k == 0:
+                data = audio_col.get("bytes") if isinstance(audio_col, dict) else None
+            else:
+                data = s.get("data")
+            b = s["blocks"]
+            blocks = np.zeros(len(b["first_sample"]), dtype=schema.BLOCK_DTYPE)
+            for f in schema.BLOCK_DTYPE.names:
+                blocks[f] = b[f]
+            gattrs = attrs_from_json(s.get("attrs") or "", where=f"{source}/audio/{s['name']}")
+            device = json.loads(str(gattrs.get("device", "{}")) or "{}")
+            loader = _FlacAudio(data, int(s["channels"]), int(s["n_samples"]), f"{ep.path}: audio/{s['name']}")
+            ep._audio[s["name"]] = HubAudioStream(ep, s["name"], s["sample_rate"], s["channels"], s["n_samples"],
+                                                  loader, blocks=blocks, device=device)
+        ep._events = [Event(int(e["time_ns"]), e["kind"], json.loads(e["data"]) if e["data"] else {})
+                      for e in (row.get("events") or [])]
+        ep._row_cameras = {c["name"]: c for c in (row.get("cameras") or [])}
+        ep._row_robot = row.get("robot")
+        return ep
+
+    @classmethod
+    def from_frames(cls, frames, lo: int, hi: int, *, source: str = "hub") -> "HubEpisode":
+        """An episode from its rows ``[lo, hi)`` of the ``frames`` config alone."""
+        head = _rows(frames, lo, lo + 1).to_pylist()[0]
+        ep = cls(episode_id=head["episode_id"], labels=json.loads(head["labels"]),
+                 control_rate_hz=head.get("control_rate_hz") or _rate(frames, lo, hi),
+                 path=f"{source}#{head['episode_id']}", index=head["episode_index"], splits=head.get("splits") or [])
+        ep._row_cameras, ep._row_robot = {}, None
+        ep._attach_frames(frames, lo, hi, with_audio=True)
+        return ep
+
+    def _attach_frames(self, frames, lo: int, hi: int, *, with_audio: bool) -> None:
+        self._robot_factory = _FramesRobot(frames, lo, hi, getattr(self, "_row_robot", None) or {})
+        info = getattr(self, "_row_cameras", None) or {}
+        for col in _columns(frames):
+            if col.startswith("observation.images.") and col.count(".") >= 2:
+                cam = col[len("observation.images."):]
+                if cam in self._camera_factories:
+                    continue  # the camera's own config is better: every frame
+                self._camera_factories[cam] = _FramesCamera(self, frames, lo, hi, cam, info.get(cam, {}))
+        if with_audio:
+            tbl = _rows(frames, lo, hi).select(["time_ns", "audio.mic", "audio.sample_rate", "audio.channels",
+                                                "audio.start_sample", "audio.frame_sample", "observation.audio"])
+            mic = tbl.column("audio.mic")[0].as_py() if hi > lo else None
+            if mic is not None:
+                ch = int(tbl.column("audio.channels")[0].as_py())
+                starts = _np(tbl.column("audio.start_sample"), np.int64)
+                n = int(starts[0] + _list_lengths(tbl.column("observation.audio"), ch).sum())
+                self._audio[mic] = HubAudioStream(self, mic, int(tbl.column("audio.sample_rate")[0].as_py()), ch, n,
+                                                  _FramesAudio(frames, lo, hi, ch),
+                                                  frame_times=_np(tbl.column("time_ns"), np.int64),
+                                                  frame_samples=_np(tbl.column("audio.frame_sample"), np.int64))
+
+    def _attach_camera(self, cams, lo: int, hi: int, cam: str) -> None:
+        info = (getattr(self, "_row_cameras", None) or {}).get(cam, {})
+        self._camera_factories[cam] = _ConfigCamera(self, cams, lo, hi, cam, info)
+
+
+# Stream factories and loaders: small callables (not closures) so that episodes pickle into DataLoader
+# workers under any multiprocessing start method; ``datasets`` objects pickle by their cache files.
+class _FlacAudio:
+    def __init__(self, data, channels: int, n_samples: int, where: str):
+        self.data, self.channels, self.n_samples, self.where = data, channels, n_samples, where
+
+    def __call__(self) -> np.ndarray:
+        return decode_audio(self.data, self.channels, self.n_samples, where=self.where)
+
+
+class _FramesAudio:
+    """The first microphone rebuilt from the frames config's per-frame ``observation.audio`` (channels, n)."""
+
+    def __init__(self, frames, lo: int, hi: int, channels: int):
+        self.frames, self.lo, self.hi, self.channels = frames, lo, hi, channels
+
+    def __call__(self) -> np.ndarray:
+        col = _rows(self.frames, self.lo, self.hi).column("observation.audio").combine_chunks()
+        if self.channels == 1:
+            return np.asarray(col.flatten().flatten().to_numpy(zero_copy_only=False), np.int16)[:, None]
+        rows = col.to_pylist()
+        return np.concatenate([np.asarray(r, np.int16).T for r in rows]) if rows else np.zeros((0, self.channels), np.int16)
+
+
+class _FramesRobot:
+    def __init__(self, frames, lo: int, hi: int, info: dict):
+        self.frames, self.lo, self.hi, self.info = frames, lo, hi, info
+
+    def __call__(self) -> HubRobotStream:
+        tbl = _rows(self.frames, self.lo, self.hi).select(["time_ns", "observation.state", "action"])
+        i = self.info
+        return HubRobotStream(_np(tbl.column("time_ns"), np.int64), _list2d(tbl.column("observation.state"), np.float32),
+                              _list2d(tbl.column("action"), np.float32), joint_names=i.get("joint_names", ()),
+                              action_names=i.get("action_names", ()), state_units=i.get("state_units", ""),
+                              action_units=i.get("action_units", ""))
+
+
+class _EmptyRobot:
+    def __init__(self, info: dict):
+        self.info = info
+
+    def __call__(self) -> HubRobotStream:
+        i = self.info
+        return HubRobotStream([], np.zeros((0, len(i["joint_names"]))), np.zeros((0, len(i["action_names"]))),
+                              joint_names=i["joint_names"], action_names=i["action_names"],
+                              state_units=i.get("state_units", ""), action_units=i.get("action_units", ""))
+
+
+class _RowBytes:
+    """Stored image bytes of row ``rows[i]`` (or ``lo + i``) of an image column."""
+
+    def __init__(self, ds, column: str, lo: int = 0, rows: list | None = None):
+        self.ds, self.column, self.lo, self.rows = ds, column, lo, rows
+
+    def __call__(self, i: int) -> bytes:
+        r = self.rows[i] if self.rows is not None else self.lo + i
+        return _rows(self.ds, r, r + 1).column(self.column)[0].as_py()["bytes"]
+
+
+class _ConfigCamera:
+    """A camera from its ``<camera>_frames`` config: every frame."""
+
+    def __init__(self, episode, ds, lo: int, hi: int, cam: str, info: dict):
+        self.episode, self.ds, self.lo, self.hi, self.cam, self.info = episode, ds, lo, hi, cam, info
+
+    def __call__(self) -> HubCameraStream:
+        t = _np(_rows(self.ds, self.lo, self.hi).column("time_ns"), np.int64)
+        i = self.info
+        return HubCameraStream(self.episode, self.cam, t, _RowBytes(self.ds, "image", lo=self.lo), width=i.get("width"),
+                               height=i.get("height"), fps=i.get("fps", 0.0), encoding=i.get("encoding", "jpeg"))
+
+
+class _FramesCamera:
+    """A camera from the frames config's images: the captures some control frame uses, in capture order."""
+
+    def __init__(self, episode, frames, lo: int, hi: int, cam: str, info: dict):
+        self.episode, self.frames, self.lo, self.hi, self.cam, self.info = episode, frames, lo, hi, cam, info
+
+    def __call__(self) -> HubCameraStream:
+        c = self.cam
+        tbl = _rows(self.frames, self.lo, self.hi).select([f"camera.{c}.frame_index", f"camera.{c}.time_ns"])
+        first_row, times = {}, {}
+        for r, (k, t) in enumerate(zip(tbl.column(f"camera.{c}.frame_index").to_pylist(),
+                                       tbl.column(f"camera.{c}.time_ns").to_pylist())):
+            if k is not None and k not in first_row:
+                first_row[k], times[k] = r, t
+        order = sorted(first_row)
+        i = self.info
+        return HubCameraStream(self.episode, c, [times[k] for k in order],
+                               _RowBytes(self.frames, f"observation.images.{c}", rows=[self.lo + first_row[k] for k in order]),
+                               width=i.get("width"), height=i.get("height"), fps=i.get("fps", 0.0),
+                               encoding=i.get("encoding", "jpeg"))
+
+
+class _EmptyCamera:
+    def __init__(self, episode, cam: str):
+        self.episode, self.cam = episode, cam
+
+    def __call__(self) -> HubCameraStream:
+        return HubCameraStream(self.episode, self.cam, [], None, width=0, height=0)
+
+
+def _list_lengths(col, channels: int) -> np.ndarray:
+    """Samples per row of an ``observation.audio`` column (channels x n per row)."""
+    arr = col.combine_chunks() if hasattr(col, "combine_chunks") else col
+    inner = arr.flatten()
+    import pyarrow.compute as pc
+
+    lens = np.asarray(pc.list_value_length(inner).to_numpy(zero_copy_only=False), np.int64)
+    return lens.reshape(-1, channels)[:, 0] if len(lens) else lens
+
+
+def _rate(frames, lo, hi) -> float:
+    t = _np(_rows(frames, lo, hi).column("time_ns"), np.int64)
+    if len(t) < 2:
+        return 50.0
+    return float(round(1e9 / np.median(np.diff(t)), 6))
+
+
+# ------------------------------------------------------------------------------------------ sources
+class HubEpisodes:
+    """Every episode of a Hub copy, joined across its configs by ``episode_index``.
+
+    ``HubEpisodes(episodes=..., frames=..., cameras={"front": ...})`` takes ``datasets`` objects (any may be
+    missing); ``HubEpisodes.open(folder_or_repo)`` loads every config of an export. The views accept it.
+    """
+
+    def __init__(self, episodes=None, frames=None, cameras: dict | None = None, *, source: str = "hub"):
+        self.source = source
+        self.episodes_ds = _arrow(_one_split(episodes)) if episodes is not None else None
+        self.frames_ds = _arrow(_one_split(frames)) if frames is not None else None
+        self.camera_ds = {k: _arrow(_one_split(v)) for k, v in (cameras or {}).items()}
+        if self.episodes_ds is None and self.frames_ds is None:
+            raise DatasetError(source, "configs", "a Hub copy needs the episodes or the frames config")
+        self._episodes: list[HubEpisode] | None = None
+
+    @classmethod
+    def from_datasets(cls, *objs, source: str = "hub") -> "HubEpisodes":
+        """Sort ``datasets`` objects (any configs of one export) by what their columns say they are."""
+        episodes = frames = None
+        cameras = {}
+        for obj in objs:
+            ds = _one_split(obj)
+            kind = _kind(ds)
+            if kind == EPISODES_CONFIG:
+                episodes = ds
+            elif kind == FRAMES_CONFIG:
+                frames = ds
+            else:
+                if len(ds) == 0:
+                    continue
+                name = _rows(ds, 0, 1).column("camera")[0].as_py()
+                cameras[name] = ds
+        return cls(episodes, frames, cameras, source=source)
+
+    @classmethod
+    def open(cls, source, *, revision: str | None = None, token: str | None = None, endpoint: str | None = None,
+             cache_dir=None) -> "HubEpisodes":
+        """Load every config of an export folder (or a Hub repo id, downloaded first) with ``datasets``."""
+        import shutil
+
+        from ._common import camera_config
+        from .importer import check_export, load_config, resolve_source
+
+        downloaded = not Path(str(source)).exists()
+        folder = resolve_source(source, revision=revision, token=token, endpoint=endpoint)
+        try:
+            meta = check_export(folder)
+            configs = meta.get("configs", {})
+            episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir)
+            frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir) if FRAMES_CONFIG in configs else None
+            cams = {c: load_config(folder, camera_config(c), meta, cache_dir=cache_dir)
+                    for c in meta.get("cameras", []) if camera_config(c) in configs}
+        finally:
+            if downloaded:  # `datasets` has copied what it needs into its cache
+                shutil.rmtree(folder, ignore_errors=True)
+        return cls(episodes, frames, cams, source=str(source))
+
+    def _build(self) -> list[HubEpisode]:
+        from .importer import episode_ranges
+
+        frame_ranges = episode_ranges(self.frames_ds) if self.frames_ds is not None else {}
+        cam_ranges = {c: episode_ranges(d) for c, d in self.camera_ds.items()}
+        out = []
+        if self.episodes_ds is not None:
+            for row in _rows(self.episodes_ds, 0, len(self.episodes_ds)).to_pylist():
+                ep = HubEpisode.from_episode_row(row, source=self.source)
+                i = ep.episode_index
+                for cam, ranges in cam_ranges.items():
+                    if i in ranges:
+                        ep._attach_camera(self.camera_ds[cam], *ranges[i], cam)
+                    elif cam in ep._row_cameras:  # a camera that never delivered a frame
+                        ep._camera_factories[cam] = _EmptyCamera(ep, cam)
+                if i in frame_ranges:
+                    ep._attach_frames(self.frames_ds, *frame_ranges[i], with_audio=not ep._audio)
+                    if ep._row_robot is None:
+                        ep._robot_factory = None
+                elif ep._row_robot is not None and ep._row_robot.get("n_frames", 0) == 0:
+                    ep._robot_factory = _EmptyRobot(ep._row_robot)
+                for cam in list(ep._camera_factories):
+                    if cam not in ep._row_cameras:
+                        del ep._camera_factories[cam]  # image columns of cameras this episode does not have
+                out.append(ep)
+        else:
+            for i, (lo, hi) in sorted(frame_ranges.items()):
+                ep = HubEpisode.from_frames(self.frames_ds, lo, hi, source=self.source)
+                for cam, ranges in cam_ranges.items():
+                    if i in ranges:
+                        ep._attach_camera(self.camera_ds[cam], *ranges[i], cam)
+                out.append(ep)
+            for ep in out:  # frames-only: cameras whose image column is empty for this episode do not exist
+                for cam in list(ep._camera_factories):
+                    if len(ep.camera(cam)) == 0:
+                        del ep._camera_factories[cam]
+                        ep._cameras.pop(cam, None)
+        return out
+
+    @property
+    def episodes(self) -> list[HubEpisode]:
+        if self._episodes is None:
+            self._episodes = self._build()
+        return self._episodes
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def __iter__(self):
+        return iter(self.episodes)
+
+    def __getitem__(self, i: int) -> HubEpisode:
+        return self.episodes[i]
+
+
+def is_hub_source(obj) -> bool:
+    """True for what ``hub_episodes`` reads: ``datasets`` objects (or a list/dict of them), ``HubEpisodes``,
+    or a list of ``HubEpisode``."""
+    if isinstance(obj, HubEpisodes) or _is_hf(obj):
+        return True
+    if isinstance(obj, dict) and obj:
+        return all(_is_hf(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)) and obj:
+        return all(isinstance(x, HubEpisode) for x in obj) or all(_is_hf(x) for x in obj)
+    return False
+
+
+def _matches(ep: HubEpisode, where: dict) -> bool:
+    return all(ep.labels.get(k) in (v if isinstance(v, (list, tuple, set)) else [v]) for k, v in where.items())
+
+
+def hub_episodes(source, where: dict | None = None, split: str | None = None) -> list[HubEpisode]:
+    """Episodes of a Hub copy filtered by label values (``where``) and a MicCheck manifest split."""
+    where = where or {}
+    if isinstance(source, (list, tuple)) and source and all(isinstance(x, HubEpisode) for x in source):
+        eps = list(source)
+    else:
+        if isinstance(source, HubEpisodes):
+            hub = source
+        elif isinstance(source, dict) and not _is_hf(source):
+            hub = HubEpisodes.from_datasets(*source.values())
+        elif isinstance(source, (list, tuple)):
+            hub = HubEpisodes.from_datasets(*source)
+        else:
+            ds = _one_split(source)
+            if type(ds).__name__ == "IterableDataset":
+                raise DatasetError(None, "streaming", "a streaming dataset has no random access: use "
+                                                      "miccheck_data.hub.stream_audio_windows (or StreamingAudioWindows)")
+            hub = HubEpisodes.from_datasets(ds)
+        eps = hub.episodes
+    eps = [e for e in eps if _matches(e, where) and (split is None or split in e.splits)]
+    if not eps:
+        raise DatasetError(None, "episodes", f"no episodes match {where or 'the source'}"
+                           + (f" in split {split!r}" if split else ""))
+    return eps
+
+
+# ---------------------------------------------------------------------------------------- streaming
+def stream_audio_windows(source, *, window=None, label_key: str = "object", classes: list[str] | None = None,
+                         sample_rate: int | None = None, mic: str | None = None, clip: bool = False,
+                         min_contact_s: float = 0.05, blank_label: str = "blank", where: dict | None = None,
+                         split: str | None = None):
+    """Yield ``(waveform int16 (channels, samples), label)`` windows from the ``episodes`` config, one episode
+    at a time, exactly as ``AudioWindows`` cuts and labels them (contact events -> ``blank``).
+
+    ``source`` is ``load_dataset(folder, "episodes", streaming=True)`` (or any iterable of its rows). With
+    ``classes`` the label is that list's index (like ``AudioWindows``), without it the label name.
+    ``sample_rate`` resamples every episode to one rate (default: each episode's own).
+    """
+    from ..views.audio_windows import AudioWindows
+    from ..windowing import WindowSpec
+
+    window = window or WindowSpec(1.0)
+    where = where or {}
+    for row in _one_split(source):
+        ep = HubEpisode.from_episode_row(row, source="stream")
+        if not _matches(ep, where) or (split is not None and split not in ep.splits):
+            continue
+        if not ep.audio_names:
+            continue
+        view = AudioWindows([ep], window=window, label_key=label_key, sample_rate=sample_rate, mic=mic,
+                            classes=classes, clip=clip, min_contact_s=min_contact_s, blank_label=blank_label)
+        for i in range(len(view)):
+            x, y = view[i]
+            yield x, (y if classes is not None else view.classes[y])
+
+
+def _torch_iterable():
+    from torch.utils.data import IterableDataset
+
+    return IterableDataset
+
+
+class StreamingAudioWindows(_torch_iterable()):
+    """A torch ``IterableDataset`` over ``stream_audio_windows`` (``datasets`` shards files across DataLoader
+    workers itself when the source is a streaming ``datasets`` object)."""
+
+    def __init__(self, source, **kwargs):
+        super().__init__()
+        self.source = source
+        self.kwargs = kwargs
+
+    def __iter__(self):
+        return stream_audio_windows(self.source, **self.kwargs)
