@@ -48,11 +48,6 @@ def test_notebook_runs(name, kernel, tmp_path):
     import nbformat
     from nbclient import NotebookClient
 
-    if name == "02_melcnn":
-        import miccheck_data.sim.materials as materials
-
-        if not hasattr(materials, "write_materials_dataset"):
-            pytest.skip("miccheck_data.sim.materials.write_materials_dataset is not there yet")
     work = tmp_path / "work"
     work.mkdir()
     nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
