@@ -33,33 +33,64 @@ class RecoveryReport:
         return f"recovered {self.episode} ({self.kept_s:.3f} s kept: {parts})"
 
 
+def _readable_rows(ds: h5py.Dataset, n: int | None = None) -> int:
+    """How many leading rows of ``ds`` actually read back (a kill mid-flush can leave a tail
+    whose chunks point past the end of the file); checked one chunk at a time."""
+    n = ds.shape[0] if n is None else min(n, ds.shape[0])
+    step = ds.chunks[0] if ds.chunks else max(n, 1)
+    m = 0
+    while m < n:
+        hi = min(n, m + step)
+        try:
+            ds[m:hi]
+        except Exception:
+            break
+        m = hi
+    return m
+
+
 def _consistent_lengths(src: h5py.File) -> dict[str, int]:
-    """Rows to keep per stream group path, so every kept row is complete."""
+    """Rows to keep per stream group path, so every kept row is complete and readable."""
     keep: dict[str, int] = {}
     for name in src.get("audio", {}):
         g = src["audio"][name]
-        blocks = g["blocks"][()]
-        n_pcm = g["pcm"].shape[0]
+        n_blocks = _readable_rows(g["blocks"])
+        blocks = g["blocks"][:n_blocks]
+        n_pcm = _readable_rows(g["pcm"])
         ends = blocks["first_sample"].astype(np.int64) + blocks["n_samples"]
-        n_blocks = int(np.searchsorted(ends, n_pcm, side="right"))  # blocks whose samples all exist
-        keep[f"audio/{name}"] = n_blocks
+        keep[f"audio/{name}"] = int(np.searchsorted(ends, n_pcm, side="right"))  # blocks whose samples all exist
     for name in src.get("cameras", {}):
         g = src["cameras"][name]
-        keep[f"cameras/{name}"] = min(g["frames"].shape[0], g["time_ns"].shape[0])
+        keep[f"cameras/{name}"] = min(_readable_rows(g["frames"]), _readable_rows(g["time_ns"]))
     if "robot" in src:
         g = src["robot"]
-        keep["robot"] = min(g["time_ns"].shape[0], g["state"].shape[0], g["action"].shape[0])
+        keep["robot"] = min(_readable_rows(g[k]) for k in ("time_ns", "state", "action"))
     if "events" in src:
         g = src["events"]
-        keep["events"] = min(g["time_ns"].shape[0], g["kind"].shape[0], g["data"].shape[0])
+        keep["events"] = min(_readable_rows(g[k]) for k in ("time_ns", "kind", "data"))
     return keep
 
 
 def _copy_truncated(src_ds: h5py.Dataset, dst_group: h5py.Group, name: str, n: int) -> None:
-    """Copy a dataset (same dtype, chunks, filters, attributes) keeping its first ``n`` rows."""
-    dst_group.copy(src_ds, name)
-    if dst_group[name].shape[0] != n:
-        dst_group[name].resize(n, axis=0)
+    """Copy the first ``n`` rows of a dataset (same dtype, chunks, filters, attributes).
+
+    Rows are read and written in slices: copying the whole object would also copy (or trip
+    over) an unreadable tail.
+    """
+    dst = dst_group.create_dataset(name, shape=(n,) + src_ds.shape[1:], maxshape=src_ds.maxshape,
+                                   dtype=src_ds.dtype, chunks=src_ds.chunks, fletcher32=src_ds.fletcher32)
+    vlen = h5py.check_vlen_dtype(src_ds.dtype) is not None and h5py.check_string_dtype(src_ds.dtype) is None
+    step = src_ds.chunks[0] if src_ds.chunks else max(n, 1)
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        data = src_ds[lo:hi]
+        if vlen:  # equal-length byte arrays would otherwise be taken for a 2-D block
+            for i, item in enumerate(data):
+                dst[lo + i] = item
+        else:
+            dst[lo:hi] = data
+    for k, v in src_ds.attrs.items():
+        dst.attrs[k] = v
 
 
 def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> RecoveryReport:

@@ -98,12 +98,13 @@ def test_unknown_id_times_out_naming_it(bus):
 # ---------------------------------------------------------------- stale replies
 
 
-@pytest.mark.parametrize("delay", [None, 0.05], ids=["until-next-request", "50ms"])
+@pytest.mark.parametrize("delay", [None, 0.15], ids=["until-next-request", "150ms"])
 def test_late_reply_not_taken_as_next_answer(sim, delay):
     # None: the late reply lands right after the next request went out - the
-    # worst case.  50 ms: it lands while the bus waits (timeout is 30 ms).
+    # worst case.  150 ms: it lands while the bus waits for its resync reply
+    # (timeout 100 ms: generous, so a loaded machine does not miss real replies).
     sim.faults.late_delay_s = delay
-    with FeetechBus(sim.port_path, timeout_s=0.03, retries=0) as bus:
+    with FeetechBus(sim.port_path, timeout_s=0.1, retries=0) as bus:
         sim.inject("late")
         with pytest.raises(BusTimeoutError):
             bus.read(1, "Max_Position_Limit")  # 4095, the wrong answer to come
