@@ -16,6 +16,7 @@ class MelCNNConfig:
     channels: tuple = (16, 32, 64)  # widths of the three Conv-BN-ReLU blocks
     kernel_size: int = 3
     pool: int = 2  # max-pool after the first two blocks (keeps CPU training fast)
+    freq_bands: int = 4  # the adaptive average pool keeps this many Mel bands (1 = global pooling)
     dropout: float = 0.2
     label_key: str = "object"
     blank_label: str = "blank"

@@ -2,7 +2,10 @@
 
     waveform (B, C, samples) --FeatureFrontend--> (B, 1, n_mels, frames)
       -> [Conv3x3 -> BatchNorm -> ReLU (-> MaxPool)] x 3
-      -> AdaptiveAvgPool2d(1) -> Dropout -> Linear(n_classes)
+      -> AdaptiveAvgPool2d((freq_bands, 1)) -> Dropout -> Linear(n_classes)
+
+Pooling averages over time but keeps a few coarse Mel bands (``freq_bands``, 1 = fully global),
+because where in the spectrum a resonance sits is what tells materials apart.
 
 The front end (log-Mel + per-bin normalisation fitted on the training split)
 is part of the model, so a saved model classifies raw audio exactly as it was
@@ -41,9 +44,9 @@ class MelCNN(nn.Module):
             ConvBlock(c[0], c[1], config.kernel_size, config.pool),
             ConvBlock(c[1], c[2], config.kernel_size, 1),
         )
-        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.pool = nn.AdaptiveAvgPool2d((config.freq_bands, 1))
         self.dropout = nn.Dropout(config.dropout)
-        self.classifier = nn.Linear(c[2], config.n_classes)
+        self.classifier = nn.Linear(c[2] * config.freq_bands, config.n_classes)
 
     def classify_features(self, feats: torch.Tensor) -> torch.Tensor:
         """Normalised log-Mel (B, 1, n_mels, frames) -> logits (B, n_classes)."""
