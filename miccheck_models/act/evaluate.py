@@ -20,6 +20,10 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     """
     from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
 
+    import torch
+
+    # Batch-of-one inference gains nothing from threads, and spinning OpenMP threads stall on a busy machine.
+    torch.set_num_threads(1)
     run = Path(run)
     policy = ACTPolicy.load(run)
     if temporal_ensemble is not None:
@@ -38,6 +42,7 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     t0 = time.perf_counter()
     res = evaluate_policy(policy_fn, episodes_per_condition=episodes_per_condition, seed=seed,
                           reset_fn=lambda info: policy.reset(), image_size=enc.image_size,
+                          history_s=max(0.5, enc.n_samples / enc.sample_rate) if enc.use_audio else 0.5,
                           record_frames=save_frames)
     out = Path(out) if out else run
     out.mkdir(parents=True, exist_ok=True)
