@@ -116,6 +116,7 @@ def register_rollout(sub) -> None:
     p.add_argument("--sim", action="store_true", help="use the simulated stand-ins")
     p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_rollout)
 

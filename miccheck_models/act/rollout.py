@@ -57,6 +57,10 @@ def cmd_rollout(args) -> int:
 
     from recorders.session import EpisodePlan
 
+    import torch
+
+    # The recorder's own threads (cameras, audio, writer) share the cores: spinning OpenMP threads would stall them.
+    torch.set_num_threads(max(1, args.threads))
     policy = ACTPolicy.load(args.run)
     if args.temporal_ensemble is not None:
         import dataclasses
