@@ -3,6 +3,12 @@
 This package imports neither ``recorders`` nor ``miccheck_models``: everything
 else in MicCheck stands on it.
 """
+import os as _os
+
+# Busy-waiting OpenMP threads collapse (4-5x slower, measured) when loader workers, recorder threads or
+# another process share the cores; passive waiting costs nothing when they do not. Read once, when torch
+# loads its OpenMP runtime, so this must run first; a user's own setting wins.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from .dataset import Dataset, episode_stats
 from .errors import DatasetError, EpisodeFormatError, MicCheckError, SchemaVersionError, WriterError
 from .reader import AudioStream, CameraStream, EpisodeReader, Event, RobotStream
