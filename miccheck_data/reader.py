@@ -201,6 +201,25 @@ class RobotStream(_Stream):
         return np.searchsorted(self.time_ns, t_ns, side="right") - 1
 
 
+def episode_time_range_ns(ep) -> tuple[int, int] | None:
+    """Earliest and latest time over all streams of anything with the reader's interface."""
+    lo, hi = [], []
+    for name in ep.audio_names:
+        a = ep.audio(name)
+        if a.n_samples:
+            lo.append(int(a.time_of(0)))
+            hi.append(int(a.time_of(a.n_samples - 1)))
+    for name in ep.camera_names:
+        t = ep.camera(name).time_ns
+        if len(t):
+            lo.append(int(t[0]))
+            hi.append(int(t[-1]))
+    if ep.has_robot and len(ep.robot):
+        lo.append(int(ep.robot.time_ns[0]))
+        hi.append(int(ep.robot.time_ns[-1]))
+    return (min(lo), max(hi)) if lo else None
+
+
 @dataclass(frozen=True)
 class Event:
     time_ns: int
@@ -379,21 +398,7 @@ class EpisodeReader:
     # ---------------------------------------------------------- summary
     def time_range_ns(self) -> tuple[int, int] | None:
         """Earliest and latest time over all streams, or None for an empty episode."""
-        lo, hi = [], []
-        for name in self.audio_names:
-            a = self.audio(name)
-            if a.n_samples:
-                lo.append(int(a.time_of(0)))
-                hi.append(int(a.time_of(a.n_samples - 1)))
-        for name in self.camera_names:
-            t = self.camera(name).time_ns
-            if len(t):
-                lo.append(int(t[0]))
-                hi.append(int(t[-1]))
-        if self.has_robot and len(self.robot):
-            lo.append(int(self.robot.time_ns[0]))
-            hi.append(int(self.robot.time_ns[-1]))
-        return (min(lo), max(hi)) if lo else None
+        return episode_time_range_ns(self)
 
     @property
     def duration_s(self) -> float:

@@ -36,7 +36,7 @@ import numpy as np
 
 from .. import schema
 from ..errors import DatasetError, EpisodeFormatError
-from ..reader import Event, decode_jpeg
+from ..reader import Event, decode_jpeg, episode_time_range_ns
 from ._common import EPISODES_CONFIG, FRAMES_CONFIG, SPLIT, attrs_from_json, decode_audio
 
 __all__ = ["HubEpisode", "HubEpisodes", "hub_episodes", "is_hub_source", "stream_audio_windows",
@@ -325,20 +325,7 @@ class HubEpisode:
         return [e for e in self._events if kind is None or e.kind == kind]
 
     def time_range_ns(self):
-        lo, hi = [], []
-        for a in self._audio.values():
-            if a.n_samples:
-                lo.append(int(a.time_of(0)))
-                hi.append(int(a.time_of(a.n_samples - 1)))
-        for name in self.camera_names:
-            t = self.camera(name).time_ns
-            if len(t):
-                lo.append(int(t[0]))
-                hi.append(int(t[-1]))
-        if self.has_robot and len(self.robot):
-            lo.append(int(self.robot.time_ns[0]))
-            hi.append(int(self.robot.time_ns[-1]))
-        return (min(lo), max(hi)) if lo else None
+        return episode_time_range_ns(self)
 
     @property
     def duration_s(self) -> float:
