@@ -246,6 +246,7 @@ class EpisodeReader:
         self.path = Path(path)
         self._handle: h5py.File | None = None
         self._pid: int | None = None
+        self._datasets: dict[str, h5py.Dataset] = {}
         self._cache: dict = {}
         if not self.path.exists():
             raise EpisodeFormatError(self.path, None, "no such file")
@@ -275,6 +276,7 @@ class EpisodeReader:
     @property
     def _file(self) -> h5py.File:
         if self._handle is None or self._pid != os.getpid():
+            self._datasets = {}  # h5py objects belong to the handle they came from
             # A handle inherited through fork is never used: each process opens its own.
             try:
                 self._handle = h5py.File(self.path, "r", locking=False)
@@ -287,12 +289,14 @@ class EpisodeReader:
         state = self.__dict__.copy()
         state["_handle"] = None
         state["_pid"] = None
+        state["_datasets"] = {}
         return state
 
     def close(self) -> None:
         if self._handle is not None and self._pid == os.getpid():
             self._handle.close()
         self._handle = None
+        self._datasets = {}
 
     def __enter__(self):
         return self
@@ -309,9 +313,14 @@ class EpisodeReader:
             raise EpisodeFormatError(self.path, path, f"unreadable ({exc})") from None
 
     def _dataset(self, path: str) -> h5py.Dataset:
-        ds = self._group(path)
-        if not isinstance(ds, h5py.Dataset):
-            raise EpisodeFormatError(self.path, path, "expected a dataset")
+        self._file  # (re)opens per process and resets the cache below
+        ds = self._datasets.get(path)
+        if ds is None:
+            # Looking a dataset up by path costs ~0.2 ms in h5py: once per process is enough.
+            ds = self._group(path)
+            if not isinstance(ds, h5py.Dataset):
+                raise EpisodeFormatError(self.path, path, "expected a dataset")
+            self._datasets[path] = ds
         return ds
 
     def _read_small(self, path: str) -> np.ndarray:
