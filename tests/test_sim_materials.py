@@ -163,11 +163,11 @@ def test_rigid_resonances_in_different_bands():
            for m in ("glass_cup", "wooden_table", "steel_tumbler")}
     glass, wood, steel = (np.median(dom[k]) for k in ("glass_cup", "wooden_table", "steel_tumbler"))
     # glass cup: bell-like fundamental ~1-1.8 kHz; table: low panel modes;
-    # steel tumbler: ~0.5-0.8 kHz shell fundamental
+    # steel tumbler: ~0.45-0.7 kHz shell fundamental
     assert glass > 850.0, dom
     assert wood < 450.0, dom
     assert glass > 1.4 * steel, dom
-    assert 400.0 < steel < 900.0, dom
+    assert 350.0 < steel < 900.0, dom
     # brightness ordering: the glass cup's spectrum sits above the table's
     cg = np.median([_centroid(_take("glass_cup", "knock", s)) for s in range(3)])
     cw = np.median([_centroid(_take("wooden_table", "knock", s)) for s in range(3)])

@@ -161,8 +161,8 @@ class SynthTake:
 # ----------------------------------------------------------------------------
 # Material specifications.  Units: frequencies Hz, T60 s, lambda m, stiffness
 # relative to the foam pad (k_pad = 1).  Levels are in full-scale units per
-# newton before the AGC and were tuned by listening to spectra and by the
-# benchmark classifier (see module docstring).
+# newton before the AGC; they were tuned on spectrograms and with the
+# benchmark classifier (a small log-Mel CNN, see the module docstring).
 # ----------------------------------------------------------------------------
 
 # One "mode group": f0 range (log-uniform), ratio list, ratio jitter (relative
@@ -206,12 +206,13 @@ _RIGID: dict[str, dict[str, Any]] = {
     ),
     "plastic_lid": dict(
         # Clamped circular polymer plate: Bessel-root ratios, high internal
-        # loss -> low Q; light so it rattles a little (extra low-Q mode).
+        # loss -> low Q; harder surface than the compliant objects, and a
+        # polymer surface that squeaks under the foam when dragged.
         k_obj=15.0, fill=(0.85, 1.15), g_air=0.3, gain=0.35,
-        groups=[_G(f0=(300.0, 550.0), ratios=[1.0, 2.09, 3.43, 3.91, 5.98, 6.7],
-                   jitter=0.04, t60=(0.08, 0.2), p=0.5, slope=0.0, gain=1.0,
+        groups=[_G(f0=(360.0, 650.0), ratios=[1.0, 2.09, 3.43, 3.91, 5.98, 6.7],
+                   jitter=0.04, t60=(0.1, 0.22), p=0.5, slope=0.0, gain=1.0,
                    doublet=None)],
-        squeak=0.35,
+        squeak=0.6,
     ),
     "wooden_table": dict(
         # Large orthotropic plate: low heavily damped panel modes; near a leg
@@ -269,7 +270,7 @@ _COMPLIANT: dict[str, dict[str, Any]] = {
 #   k_struct: share of friction force entering the object's modes
 _TEXTURE: dict[str, dict[str, Any]] = {
     "glass_cup":     dict(lam=(2e-4, 8e-4), beta=1.2, hf=(6000, 9000), level=0.012, gamma=0.8, k_struct=12.0),
-    "steel_tumbler": dict(lam=(2e-4, 8e-4), beta=1.2, hf=(6000, 9000), level=0.012, gamma=0.8, k_struct=12.0),
+    "steel_tumbler": dict(lam=(2e-4, 8e-4), beta=1.2, hf=(6000, 9000), level=0.012, gamma=0.8, k_struct=25.0),
     "ceramic_mug":   dict(lam=(3e-4, 1e-3), beta=1.1, hf=(5000, 8000), level=0.015, gamma=0.8, k_struct=12.0),
     "plastic_lid":   dict(lam=(1e-4, 4e-4), beta=1.0, hf=(4000, 7000), level=0.020, gamma=0.8, k_struct=8.0),
     "wooden_table":  dict(lam=(5e-4, 2e-3), beta=0.9, hf=(3000, 6000), level=0.012, gamma=0.9, k_struct=8.0),
@@ -294,7 +295,7 @@ _EVENTS: dict[str, list[dict[str, Any]]] = {
                  dict(kind="creak", prob=0.2, d_slip=(1.5e-3, 4e-3), res=(600.0, 1400.0),
                       q=(4.0, 9.0), level=(0.02, 0.08))],
     "plush_toy": [dict(kind="fibre", prob=1.0, rate=(400.0, 2500.0), res=(3000.0, 7000.0),
-                       q=(1.0, 2.0), level=(0.04, 0.12)),
+                       q=(1.0, 2.0), level=(0.05, 0.15)),
                   dict(kind="creak", prob=0.35, d_slip=(1e-3, 3e-3), res=(700.0, 1800.0),
                        q=(4.0, 10.0), level=(0.02, 0.1)),
                   dict(kind="tick", prob=0.08, spacing=(2e-3, 8e-3), res=(1800.0, 4000.0),
@@ -384,10 +385,10 @@ def _istft(X: np.ndarray, n: int, frames_idx: np.ndarray | None = None,
 def _unit_noise_stft(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
     # Uniform real/imag parts (E|z|^2 = 1): ~5x cheaper than Gaussians and
     # indistinguishable after irfft + overlap-add (central limit theorem).
-    u = rng.random((2,) + tuple(shape), dtype=np.float32)
+    u = rng.random(tuple(shape) + (2,), dtype=np.float32)
     u -= np.float32(0.5)
     u *= np.float32(math.sqrt(6.0))
-    return u[0] + np.complex64(1j) * u[1]
+    return u.view(np.complex64)[..., 0]
 
 
 # A magnitude m per bin gives time-domain RMS m / sqrt(2 N) after _istft.
@@ -821,6 +822,20 @@ def _contact_sound(material: str, plan: _Plan, rng: np.random.Generator,
         ker /= ker.sum()
         for i in st.tolist():
             _add_at(eA, i * _CR + int(rng.integers(0, _CR)), 100.0 * step[i] * ker)
+
+    if material == "human_skin":
+        # A living arm is never still: muscle sound (mechanomyogram, broadband
+        # force noise modulated by the 8-12 Hz physiological tremor) enters
+        # the tissue whenever the pad touches it; the soft-tissue body modes
+        # (30-70 Hz) turn it into a low rumble.
+        c_s = np.repeat(plan.contact, _CR)[:n]
+        if c_s.any():
+            f_tr = rng.uniform(8.0, 12.0)
+            lvl = _loguniform(rng, 0.4, 1.2) * (1.0 + 0.15 * np.repeat(fz, _CR)[:n])
+            t = np.arange(n) / sr
+            mod = 1.0 + 0.6 * np.sin(2 * np.pi * f_tr * t + rng.uniform(0, 2 * np.pi))
+            eA += lvl * c_s * mod * rng.standard_normal(n)
+            P["mmg_tremor_hz"] = f_tr
 
     # --- friction / texture noise (STFT synthesis, only where active) ---
     fr = plan.frames
