@@ -122,6 +122,7 @@ def main() -> None:
         aw = AudioWindows(ds, window=WindowSpec(1.0, edge="drop"))
         front = FeatureFrontend(LogMelConfig.classification())
         al = DataLoader(aw, batch_size=64, shuffle=True, num_workers=2, generator=g, persistent_workers=True)
+        raw_rate = rate(al, args.batches)  # the view alone: int16 windows, no features
         with torch.no_grad():
             aw_rate = rate(al, args.batches, work=lambda b: front.logmel_of(b[0]))
         wav = torch.stack([aw[i][0][0].float() / 32768 for i in range(64)])
@@ -132,7 +133,8 @@ def main() -> None:
             torch.stft(wav, 2048, 1024, window=window, return_complex=True)
         stft_rate = reps * 64 / (time.perf_counter() - t0)
         print(f"AudioWindows: {aw_rate:.0f} windows/s (1 s @ 48 kHz -> log-Mel, batch 64, 2 workers; target >= 2000); "
-              f"bare STFT of the same samples {stft_rate:.0f} windows/s; ratio {aw_rate / stft_rate:.0%}")
+              f"bare STFT of the same samples {stft_rate:.0f} windows/s; ratio {aw_rate / stft_rate:.0%}; "
+              f"the view alone (int16 windows, no features) {raw_rate:.0f} windows/s")
 
 
 if __name__ == "__main__":
