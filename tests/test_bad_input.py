@@ -49,18 +49,19 @@ def test_truncated_file(episode_path):
     assert str(episode_path) in str(err.value)
 
 
-def _chunk_offset(path, name):
+def _flip_bits(path, name, offset, mask):
+    """XOR one byte of the first chunk of dataset ``name``, ``offset`` bytes into it."""
     with h5py.File(path, "r") as f:
-        return f[name].id.get_chunk_info(0).byte_offset
+        pos = f[name].id.get_chunk_info(0).byte_offset + offset
+    with open(path, "r+b") as fh:
+        fh.seek(pos)
+        b = fh.read(1)
+        fh.seek(pos)
+        fh.write(bytes([b[0] ^ mask]))
 
 
 def test_bit_flip_in_samples_is_detected(episode_path):
-    off = _chunk_offset(episode_path, "audio/pin_mic/pcm")
-    with open(episode_path, "r+b") as fh:
-        fh.seek(off + 100)
-        b = fh.read(1)
-        fh.seek(off + 100)
-        fh.write(bytes([b[0] ^ 0x10]))
+    _flip_bits(episode_path, "audio/pin_mic/pcm", 100, 0x10)
     problems = validate_episode(episode_path)
     assert "audio/pin_mic/pcm" in _fields(problems)
     with pytest.raises(MicCheckError, match="audio/pin_mic/pcm"):
@@ -68,12 +69,7 @@ def test_bit_flip_in_samples_is_detected(episode_path):
 
 
 def test_bit_flip_in_joint_data_is_detected(episode_path):
-    off = _chunk_offset(episode_path, "robot/state")
-    with open(episode_path, "r+b") as fh:
-        fh.seek(off + 7)
-        b = fh.read(1)
-        fh.seek(off + 7)
-        fh.write(bytes([b[0] ^ 0x01]))
+    _flip_bits(episode_path, "robot/state", 7, 0x01)
     assert "robot/state" in _fields(validate_episode(episode_path))
     with pytest.raises(MicCheckError, match="robot/state"):
         EpisodeReader(episode_path).robot.state()

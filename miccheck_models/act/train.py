@@ -22,7 +22,6 @@ import torch
 from torch.utils.data import DataLoader
 from tqdm.auto import tqdm
 
-from miccheck_data.features import LogMelConfig
 from miccheck_data.views import PolicyFrames
 
 from ..metrics import plot_curves
@@ -81,14 +80,12 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     np.random.seed(tc.seed + rank)
 
     preset_chunk = tc.chunk_size or (100 if tc.preset == "paper" else 50)
-    audio_cfg = LogMelConfig.policy()
-    probe = PolicyFrames(dataset, chunk_size=1, audio=None)
-    image_size = (96, 128) if tc.preset == "small" and probe.image_shape()[0] > 128 else None
+    # Audio features default to the paper's policy settings at the recording's own rate.
     view = PolicyFrames(dataset, cameras=[tc.camera] if tc.camera else None, chunk_size=preset_chunk,
                         audio="logmel" if tc.use_audio else None,
-                        audio_window=_audio_window(tc.audio_window_s),
-                        audio_features=LogMelConfig(**{**audio_cfg.to_dict(), "sample_rate": probe.episodes[0].audio().sample_rate})
-                        if tc.use_audio else None, image_size=image_size)
+                        audio_window=_audio_window(tc.audio_window_s))
+    if tc.preset == "small" and view.image_shape()[0] > 128:
+        view.image_size = (96, 128)  # the small preset's images; frames are resized per sample
     config = build_config(view, tc)
     stats = view.stats()
     feature_config = {"audio_window_s": tc.audio_window_s, "cameras": list(view.cameras),
