@@ -25,7 +25,10 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per condition")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--audio-window", type=float, default=0.2, help="seconds of audio per observation (paper: 0.2)")
+    ap.add_argument("--audio-tokens", type=int, default=1, help="tokens the audio window is split into")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
+    ap.add_argument("--n-action-steps", type=int, nargs="+", default=[None],
+                    help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm of the ablation")
     args = ap.parse_args()
     data = args.out / "demos"
@@ -38,19 +41,27 @@ def main() -> None:
         run = args.out / ("act_audio" if use_audio else "act_vision")
         t0 = time.perf_counter()
         tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size, use_audio=use_audio,
-                                                 seed=args.seed, audio_window_s=args.audio_window))
+                                                 seed=args.seed, audio_window_s=args.audio_window,
+                                                 audio_tokens=args.audio_tokens))
         t1 = time.perf_counter()
-        ev = evaluate_act_sim(run, episodes_per_condition=args.episodes, temporal_ensemble=args.temporal_ensemble)
-        t2 = time.perf_counter()
-        rows.append({"input": name, **ev["success_rate"], "overall": ev["overall_success_rate"],
-                     "train_s": round(t1 - t0), "eval_s": round(t2 - t1), "final_loss": tr["final_loss"]})
-        print(json.dumps(rows[-1]), flush=True)
+        for k in args.n_action_steps:
+            t1 = time.perf_counter()
+            ev = evaluate_act_sim(run, episodes_per_condition=args.episodes, temporal_ensemble=args.temporal_ensemble,
+                                  n_action_steps=k, out=run / f"eval_k{k or 'chunk'}")
+            t2 = time.perf_counter()
+            missed = sum(not d["grasped"] for d in ev["details"])
+            rows.append({"input": name, "n_action_steps": ev["n_action_steps"], **ev["success_rate"],
+                         "overall": ev["overall_success_rate"], "grasp_misses": missed,
+                         "train_s": round(tr["seconds"]), "eval_s": round(t2 - t1), "final_loss": tr["final_loss"]})
+            print(json.dumps(rows[-1]), flush=True)
     print(f"\nsound sorting, small ACT preset, {args.demos} demos, {args.steps} steps, audio window "
-          f"{args.audio_window} s, temporal ensembling {args.temporal_ensemble}, "
+          f"{args.audio_window} s in {args.audio_tokens} token(s), temporal ensembling {args.temporal_ensemble}, "
           f"{args.episodes} closed-loop episodes per condition")
-    print(f"{'input':<14s} {'has_screw':>9s} {'no_screw':>9s} {'overall':>8s} {'train s':>8s} {'eval s':>7s}")
+    print(f"{'input':<14s} {'steps/chunk':>11s} {'has_screw':>9s} {'no_screw':>9s} {'overall':>8s} {'missed':>6s} "
+          f"{'train s':>8s} {'eval s':>7s}")
     for r in rows:
-        print(f"{r['input']:<14s} {r['has_screw']:9.2f} {r['no_screw']:9.2f} {r['overall']:8.2f} {r['train_s']:8d} {r['eval_s']:7d}")
+        print(f"{r['input']:<14s} {r['n_action_steps']:11d} {r['has_screw']:9.2f} {r['no_screw']:9.2f} "
+              f"{r['overall']:8.2f} {r['grasp_misses']:6d} {r['train_s']:8d} {r['eval_s']:7d}")
     (args.out / "ablation.json").write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
                                                         "rows": rows}, indent=1))
 

@@ -4,8 +4,9 @@
   0.2 s log-Mel audio, 100-step chunks) beside a loader that only decodes the same JPEG frames
   with the same decoder (also 2 workers, batch 32): the ratio is the fraction of the decode limit.
   Target >= 60%, aim 80%.
-- AudioWindows windows/s (1 s at 48 kHz, batch 64, 2 workers, log-Mel computed by the model front
-  end) beside a bare STFT of the same samples from memory. Target >= 2,000 windows/s.
+- AudioWindows windows/s (1 s at 48 kHz, batch 64, 2 workers, 64-Mel log-Mel computed per batch in the
+  workers) beside a bare torch.stft of the same samples from memory. Target >= 2,000 windows/s.
+  Also printed: the view alone (int16 windows) and int16 windows with the log-Mel in the main process.
 
     python benchmarks/bench_views.py [--episodes 200] [--seconds 2] [--batches 40]
 """
@@ -67,7 +68,7 @@ class _DecodeOnly(TorchDataset):
         return len(self.jpegs)
 
     def __getitem__(self, i):
-        return torch.from_numpy(np.ascontiguousarray(decode_jpeg(self.jpegs[i]).transpose(2, 0, 1)))
+        return torch.from_numpy(decode_jpeg(self.jpegs[i])).permute(2, 0, 1)  # CHW, as PolicyFrames gives
 
 
 def _batches(loader):
@@ -120,11 +121,16 @@ def main() -> None:
               f"JPEG decode limit {dec_rate:.0f} frames/s; ratio {pf_rate / dec_rate:.0%} (target >= 60%, aim 80%)")
 
         aw = AudioWindows(ds, window=WindowSpec(1.0, edge="drop"))
-        front = FeatureFrontend(LogMelConfig.classification())
         al = DataLoader(aw, batch_size=64, shuffle=True, num_workers=2, generator=g, persistent_workers=True)
         raw_rate = rate(al, args.batches)  # the view alone: int16 windows, no features
+        front = FeatureFrontend(LogMelConfig.classification())
         with torch.no_grad():
-            aw_rate = rate(al, args.batches, work=lambda b: front.logmel_of(b[0]))
+            main_rate = rate(al, args.batches, work=lambda b: front.logmel_of(b[0]))
+        del al
+        awf = AudioWindows(ds, window=WindowSpec(1.0, edge="drop"), features=LogMelConfig.classification())
+        alf = DataLoader(awf, batch_size=64, shuffle=True, num_workers=2, generator=g, persistent_workers=True)
+        aw_rate = rate(alf, args.batches)  # log-Mel per batch in the workers
+        del alf
         wav = torch.stack([aw[i][0][0].float() / 32768 for i in range(64)])
         window = torch.hann_window(2048)
         t0 = time.perf_counter()
@@ -132,10 +138,11 @@ def main() -> None:
         for _ in range(reps):
             torch.stft(wav, 2048, 1024, window=window, return_complex=True)
         stft_rate = reps * 64 / (time.perf_counter() - t0)
-        print(f"AudioWindows: {aw_rate:.0f} windows/s (1 s @ 48 kHz -> log-Mel, batch 64, 2 workers; target >= 2000); "
-              f"bare STFT of the same samples {stft_rate:.0f} windows/s; ratio {aw_rate / stft_rate:.0%}; "
-              f"the view alone (int16 windows, no features) {raw_rate:.0f} windows/s")
-
+        print(f"AudioWindows: {aw_rate:.0f} windows/s (1 s @ 48 kHz -> 64-Mel log-Mel in the 2 workers, batch 64; "
+              f"target >= 2000); bare STFT of the same samples {stft_rate:.0f} windows/s; "
+              f"ratio {aw_rate / stft_rate:.0%}")
+        print(f"  the view alone (int16 windows, no features) {raw_rate:.0f} windows/s; "
+              f"int16 windows + log-Mel in the main process {main_rate:.0f} windows/s")
 
 if __name__ == "__main__":
     main()

@@ -97,20 +97,42 @@ class LogMel(nn.Module):
         cfg = config or LogMelConfig(**kwargs)
         self.config = cfg
         self.resample = Resample(cfg.input_sample_rate or cfg.sample_rate, cfg.sample_rate)
-        self.mel = torchaudio.transforms.MelSpectrogram(
-            sample_rate=cfg.sample_rate, n_fft=cfg.n_fft, hop_length=cfg.hop_length, n_mels=cfg.n_mels,
-            f_min=cfg.f_min, f_max=cfg.f_max, power=2.0)
+        self.register_buffer("window", torch.hann_window(cfg.n_fft), persistent=False)
+        fb = torchaudio.functional.melscale_fbanks(
+            n_freqs=cfg.n_fft // 2 + 1, f_min=cfg.f_min, f_max=cfg.f_max if cfg.f_max is not None else cfg.sample_rate / 2,
+            n_mels=cfg.n_mels, sample_rate=cfg.sample_rate, norm=None, mel_scale="htk")  # (freqs, n_mels)
+        # One row per (re, im) of each bin: (re, im)^2 @ this = |X|^2 @ fb in one matmul.
+        self.register_buffer("_fb_pairs", fb.repeat_interleave(2, dim=0), persistent=False)
         self.emphasis = (HighFrequencyEmphasis(cfg.n_mels, cfg.sample_rate, cfg.f_min, cfg.f_max,
                                                cfg.emphasis_cutoff, cfg.emphasis_gain)
                          if cfg.emphasis_cutoff is not None else nn.Identity())
 
+    def mel_power(self, waveform: torch.Tensor) -> torch.Tensor:
+        """Mel power spectrogram (..., n_mels, frames), equal to torchaudio's ``MelSpectrogram`` (power 2,
+        centred, reflect padding, periodic Hann window, HTK Mel scale, no filter normalisation)."""
+        n_fft, hop = self.config.n_fft, self.config.hop_length
+        lead, n = waveform.shape[:-1], waveform.shape[-1]
+        x = nn.functional.pad(waveform.reshape(-1, 1, n), (n_fft // 2, n_fft // 2), mode="reflect")[:, 0]
+        # Frames stay (batch, frames, bins) throughout: torch.stft's (bins, frames) layout makes the
+        # magnitude step walk memory with a stride and cost more than the FFT itself.
+        spec = torch.view_as_real(torch.fft.rfft(x.unfold(-1, n_fft, hop) * self.window))
+        mel = spec.square().flatten(-2) @ self._fb_pairs  # (batch, frames, n_mels)
+        return mel.transpose(-1, -2).reshape(*lead, self.config.n_mels, mel.shape[-2])
+
     def forward(self, waveform: torch.Tensor) -> torch.Tensor:
-        x = self.emphasis(self.mel(self.resample(waveform)))
+        x = self.emphasis(self.mel_power(self.resample(waveform)))
         db = 10.0 * torch.log10(torch.clamp(x, min=self.config.amin))
         if self.config.top_db is not None:
             peak = db.amax(dim=(-2, -1), keepdim=True)
             db = torch.maximum(db, peak - self.config.top_db)
         return db
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # Models saved before the filterbank became a non-persistent buffer carry torchaudio's copies of
+        # the window and filterbank; both are derived from the config, so they are dropped.
+        for key in ("mel.spectrogram.window", "mel.mel_scale.fb"):
+            state_dict.pop(prefix + key, None)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def n_frames(self, n_samples: int) -> int:
         if self.config.input_sample_rate and self.config.input_sample_rate != self.config.sample_rate:

@@ -38,7 +38,8 @@ def cmd_train_act(args) -> int:
                                                          preset=args.preset, use_audio=not args.no_audio,
                                                          num_workers=args.workers, device=args.device,
                                                          seed=args.seed, camera=args.camera,
-                                                         audio_window_s=args.audio_window), resume=args.resume)
+                                                         audio_window_s=args.audio_window,
+                                                         audio_tokens=args.audio_tokens), resume=args.resume)
     print(f"trained {r['steps']} steps in {r['seconds']} s ({r['steps_per_s']} steps/s), final loss {r['final_loss']:.4f}")
     print(f"policy: {args.out}; loss curves: {Path(args.out) / 'loss.png'}")
     return 0
@@ -50,7 +51,8 @@ def cmd_eval_act(args) -> int:
     if args.sim != "sound-sorting":
         raise SystemExit(f"unknown simulation {args.sim!r}")
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
-                         save_frames=not args.no_video)
+                         save_frames=not args.no_video, n_action_steps=args.n_action_steps,
+                         temporal_ensemble=args.temporal_ensemble)
     for cond, rate in s["success_rate"].items():
         print(f"  {cond:<10s} success {rate:.2f} ({s['successes'][cond]}/{args.episodes})")
     print(f"overall {s['overall_success_rate']:.2f}; results: {Path(args.out or args.run) / 'eval_sound_sorting.json'}")
@@ -157,6 +159,8 @@ def register(sub) -> None:
     a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
     a.add_argument("--camera", help="train on this camera only (default: every camera)")
     a.add_argument("--audio-window", type=float, default=0.2, help="seconds of audio per observation (paper: 0.2)")
+    a.add_argument("--audio-tokens", type=int, default=1,
+                   help="split the audio window into this many time segments, one token each")
     a.add_argument("--workers", type=int, default=2)
     a.add_argument("--device", default="cpu", help="cpu or cuda (use torchrun -m miccheck_models.act.train for several GPUs)")
     a.add_argument("--seed", type=int, default=0)
@@ -180,6 +184,10 @@ def register(sub) -> None:
     a.add_argument("--episodes", type=int, default=10, help="episodes per condition")
     a.add_argument("--seed", type=int, default=1000)
     a.add_argument("--out", type=Path)
+    a.add_argument("--n-action-steps", type=int, default=None,
+                   help="actions executed from each chunk before predicting again (default: the run's)")
+    a.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
+                   help="ACT temporal ensembling (e.g. 0.01): predict every step and average")
     a.add_argument("--no-video", action="store_true")
     a.set_defaults(func=cmd_eval_act)
 

@@ -7,6 +7,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from miccheck_data import AudioSpec, CameraSpec, Dataset, RobotSpec
+from miccheck_data.features import FeatureFrontend, LogMelConfig
 from miccheck_data.views import AudioWindows, PolicyFrames
 from miccheck_data.windowing import WindowSpec
 
@@ -93,6 +94,24 @@ def test_audio_windows_click_lands_in_its_window(tmp_path):
     assert int(torch.nonzero(x[0] == 20000)[0]) == CLICK_SAMPLE - hits[0] * 24_000
 
 
+def test_audio_windows_with_features_match_the_front_end(tmp_path):
+    ds = _click_dataset(tmp_path / "d", n_episodes=2)
+    cfg = LogMelConfig(sample_rate=48_000, n_fft=1024, hop_length=512, n_mels=32)
+    raw = AudioWindows(ds, window=WindowSpec(0.5))
+    mels = AudioWindows(ds, window=WindowSpec(0.5), features=cfg)
+    front = FeatureFrontend(cfg)
+    batch = next(iter(DataLoader(mels, batch_size=4, num_workers=2, multiprocessing_context="fork")))
+    ref = front.logmel_of(torch.stack([raw[i][0] for i in range(4)]))
+    assert batch[0].shape == (4, 1, 32, 1 + 24_000 // 512) and batch[0].dtype == torch.float32
+    torch.testing.assert_close(batch[0], ref, rtol=1e-5, atol=1e-3)
+    assert batch[1].tolist() == [raw[i][1] for i in range(4)]
+    # The window holding the click is louder at high frequencies than its silent neighbours.
+    hit = CLICK_SAMPLE // 24_000
+    assert mels[hit][0][0, 16:].mean() > mels[hit + 1][0][0, 16:].mean() + 10
+    with pytest.raises(ValueError, match="16000 Hz"):
+        AudioWindows(ds, window=WindowSpec(0.5), features=LogMelConfig(sample_rate=16_000))
+
+
 def test_action_chunks_padded_and_masked_at_episode_end(tmp_path):
     ds = _click_dataset(tmp_path / "d", n_episodes=1, seconds=1.0)
     view = PolicyFrames(ds, audio=None, chunk_size=20)
@@ -125,15 +144,37 @@ def test_slow_camera_gives_latest_earlier_frame_never_future(tmp_path):
 
 def test_policy_frames_two_workers_match_zero_workers(tmp_path):
     ds = _click_dataset(tmp_path / "d", n_episodes=2, seconds=1.0)
+    for audio in ("raw", "logmel"):
+        view = PolicyFrames(ds, chunk_size=10, audio=audio)
+        view[0]
+        ref = list(DataLoader(view, batch_size=8, num_workers=0))
+        got = list(DataLoader(view, batch_size=8, num_workers=2, multiprocessing_context="fork"))
+        assert len(ref) == len(got)
+        for a, b in zip(ref, got):
+            assert a.keys() == b.keys()
+            for k in a:
+                if k == "observation.audio":
+                    # Float features: a worker runs one torch thread, the main process more, and a
+                    # matmul's summation order follows the thread count (differences ~1e-6 dB).
+                    torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-3)
+                else:
+                    assert torch.equal(a[k], b[k]), k
+
+
+def test_policy_frames_batched_items_match_single_items(tmp_path):
+    ds = _click_dataset(tmp_path / "d", n_episodes=2, seconds=1.0)
     view = PolicyFrames(ds, chunk_size=10)
-    view[0]
-    ref = list(DataLoader(view, batch_size=8, num_workers=0))
-    got = list(DataLoader(view, batch_size=8, num_workers=2, multiprocessing_context="fork"))
-    assert len(ref) == len(got)
-    for a, b in zip(ref, got):
-        assert a.keys() == b.keys()
-        for k in a:
-            assert torch.equal(a[k], b[k]), k
+    picks = [3, 40, 7, 41, 12]
+    batch = view.__getitems__(picks)
+    for i, b in zip(picks, batch):
+        single = view[i]
+        assert single.keys() == b.keys()
+        assert single["observation.images.cam"].shape[0] == 3
+        for k in single:
+            if k == "observation.audio":
+                torch.testing.assert_close(single[k], b[k], rtol=1e-5, atol=1e-3)
+            else:
+                assert torch.equal(torch.as_tensor(single[k]), torch.as_tensor(b[k])), k
 
 
 def test_policy_frames_stats_and_logmel(tmp_path):

@@ -537,6 +537,7 @@ class SoundSortingSim:
         self.cap = np.array([self.cap_xy0[0], self.cap_xy0[1], 0.0])  # bottom centre, m
         self.cap_prev = self.cap.copy()
         self.cap_state = "resting"       # "resting" | "grasped" | "falling"
+        self.grasp_count = 0             # successful grasps so far (evaluation tells misses from wrong bins)
         self.cap_vel = np.zeros(3)
         self._cap_hist = [self.cap.copy(), self.cap.copy()]  # for the cap's acceleration
         self._grip_offset = np.zeros(3)
@@ -606,6 +607,7 @@ class SoundSortingSim:
             centre = self.cap + np.array([0.0, 0.0, CAP_HEIGHT / 2])
             if np.linalg.norm(tool - centre) < GRASP_RADIUS:
                 self.cap_state = "grasped"
+                self.grasp_count += 1
                 self.q[5] = CAP_GRIP_OPENING
                 self._grip_offset = self.cap - tool
                 self._emit(t_end, "grasp")
@@ -1247,7 +1249,9 @@ def evaluate_policy(policy_fn: Callable[[dict], np.ndarray], *, episodes_per_con
             outcomes.append(sim.outcome())
             steps.append(sim.k)
             result["details"].append({"condition": cond, "episode": i, "outcome": sim.outcome(),
-                                      "success": ok, "steps": sim.k})
+                                      "success": ok, "steps": sim.k, "grasped": sim.grasp_count > 0,
+                                      "cap_state": sim.cap_state,
+                                      "cap_xyz": [round(float(v), 4) for v in sim.cap]})
             if frames is not None:
                 result["frames"][cond] = frames
         n = int(episodes_per_condition)

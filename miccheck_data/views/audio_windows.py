@@ -11,7 +11,10 @@ clip (e.g. a spoken digit) cropped or padded to one window.
 Items are ``(waveform, label)``: int16 ``(channels, samples)`` at the view's
 ``sample_rate`` (resampled when an episode was recorded at another rate) and
 an int class index. Features are computed by the model's front end (batched),
-so samples stay compact until then.
+so samples stay compact until then; or, with ``features=LogMelConfig(...)``,
+items are ``(log-Mel, label)``: float32 ``(1, n_mels, frames)`` in dB (channels
+averaged, not normalised), computed per batch in the DataLoader workers, which
+spreads the STFT over the workers' cores.
 
 Example::
 
@@ -20,6 +23,8 @@ Example::
     train, val = view.subset(split.train), view.subset(split.val)
     x, y = view[0]            # torch.int16 (1, 48000), int
     view.classes[y]           # 'glass_cup'
+    mels = AudioWindows("data/materials", features=LogMelConfig.classification())
+    mels[0][0].shape          # torch.Size([1, 64, 47])
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ import torch
 from torch.utils.data import Dataset as TorchDataset, Subset
 
 from ..errors import DatasetError
+from ..features import LogMel, LogMelConfig
 from ..windowing import WindowSpec
 from ._source import resolve_episodes
 
@@ -63,7 +69,7 @@ class AudioWindows(TorchDataset):
     def __init__(self, source, *, window: WindowSpec = WindowSpec(1.0), label_key: str = "object",
                  sample_rate: int | None = None, mic: str | None = None, classes: list[str] | None = None,
                  where: dict | None = None, split: str | None = None, clip: bool = False,
-                 min_contact_s: float = 0.0, blank_label: str = BLANK):
+                 min_contact_s: float = 0.0, blank_label: str = BLANK, features: LogMelConfig | None = None):
         self.window = window
         self.label_key = label_key
         self.clip = clip
@@ -84,6 +90,12 @@ class AudioWindows(TorchDataset):
         self.classes = list(classes)
         lookup = {c: i for i, c in enumerate(self.classes)}
         self.labels = np.array([lookup[n] for n in self._label_names], dtype=np.int64)
+        self.features = features
+        if features is not None:
+            if (features.input_sample_rate or features.sample_rate) != self.sample_rate:
+                raise ValueError(f"features expect {features.input_sample_rate or features.sample_rate} Hz input; "
+                                 f"this view delivers {self.sample_rate} Hz (set input_sample_rate)")
+            self._logmel = LogMel(features)
 
     # ----------------------------------------------------------------- index
     def _build_index(self, min_contact_s: float) -> None:
@@ -148,6 +160,20 @@ class AudioWindows(TorchDataset):
         return len(self.starts)
 
     def __getitem__(self, i: int):
+        return self.__getitems__([i])[0]
+
+    def __getitems__(self, indices) -> list:
+        """Items ``indices`` (the DataLoader calls this with a whole batch). With ``features`` the log-Mel
+        of the whole batch is one call, in the worker that read it."""
+        items = [self._window(int(i)) for i in indices]
+        if self.features is None:
+            return items
+        pcm = torch.stack([x for x, _ in items])  # (n, channels, samples) int16
+        with torch.no_grad():
+            mel = self._logmel(pcm.to(torch.float32).mean(1, keepdim=True) / 32768.0)  # (n, 1, n_mels, frames)
+        return [(m, y) for m, (_, y) in zip(mel, items)]
+
+    def _window(self, i: int):
         ep = self.episodes[self.episode_index[i]]
         a = ep.audio(self.mic)
         start = int(self.starts[i])

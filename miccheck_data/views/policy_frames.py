@@ -112,6 +112,21 @@ class PolicyFrames(TorchDataset):
         return cam.height, cam.width
 
     def __getitem__(self, i: int) -> dict:
+        return self.__getitems__([i])[0]
+
+    def __getitems__(self, indices) -> list[dict]:
+        """Samples ``indices`` (the DataLoader calls this with a whole batch): the log-Mel of the batch's
+        audio windows is one batched call, which costs a fraction of one call per sample."""
+        samples = [self._sample(int(i)) for i in indices]
+        if self.audio_mode == "logmel":
+            raw = torch.stack([s.pop("observation.audio_raw") for s in samples])  # (n, channels, samples)
+            with torch.no_grad():
+                mel = self._logmel(raw.to(torch.float32).mean(1, keepdim=True) / 32768.0)  # (n, 1, mels, frames)
+            for s, m in zip(samples, mel):
+                s["observation.audio"] = m
+        return samples
+
+    def _sample(self, i: int) -> dict:
         e, f = int(self.episode_index[i]), int(self.frame_index[i])
         ep = self.episodes[e]
         times, state, action = self._robot[e]
@@ -125,7 +140,8 @@ class PolicyFrames(TorchDataset):
                 import cv2
 
                 img = cv2.resize(img, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_AREA)
-            out[f"observation.images.{cam}"] = torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1)))
+            # A CHW view of the decoded HWC frame: collating copies it into the batch anyway.
+            out[f"observation.images.{cam}"] = torch.from_numpy(img).permute(2, 0, 1)
         start, stop, valid = self.chunk.bounds(f, self.control_rate_hz, len(times))
         chunk = np.zeros((self.chunk_size, action.shape[1]), dtype=np.float32)
         chunk[valid] = action[max(start, 0): min(stop, len(times))]
@@ -133,13 +149,7 @@ class PolicyFrames(TorchDataset):
         out["action_is_pad"] = torch.from_numpy(~valid)
         if self.audio_mode is not None:
             pcm = ep.audio(self.mic).window_ending_at(t, self.audio_samples)
-            raw = torch.from_numpy(np.ascontiguousarray(pcm.T))
-            if self.audio_mode == "raw":
-                out["observation.audio_raw"] = raw
-            else:
-                with torch.no_grad():
-                    x = raw.to(torch.float32).mean(0, keepdim=True) / 32768.0
-                    out["observation.audio"] = self._logmel(x)
+            out["observation.audio_raw"] = torch.from_numpy(np.ascontiguousarray(pcm.T))
         return out
 
     def stats(self, *, audio_frames: int = 2000, seed: int = 0) -> dict:

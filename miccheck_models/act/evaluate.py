@@ -12,11 +12,13 @@ from .runtime import ObservationEncoder
 
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
                      out: str | Path | None = None, save_frames: bool = True,
-                     temporal_ensemble: float | None = None) -> dict:
+                     temporal_ensemble: float | None = None, n_action_steps: int | None = None) -> dict:
     """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video).
 
     ``temporal_ensemble``: run with ACT's temporal ensembling (coefficient, e.g. 0.01: a chunk is
     predicted every step and all predictions for a step are averaged) instead of the run's setting.
+    ``n_action_steps``: execute this many actions of each chunk before predicting again (default: the
+    run's, i.e. whole chunks); fewer re-plans more often and so corrects a reach sooner.
     """
     from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
 
@@ -28,6 +30,9 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     policy = ACTPolicy.load(run)
     if temporal_ensemble is not None:
         policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=temporal_ensemble, n_action_steps=1)
+        policy.reset()
+    elif n_action_steps is not None:
+        policy.config = dataclasses.replace(policy.config, n_action_steps=int(n_action_steps))
         policy.reset()
     enc = ObservationEncoder(policy)
     cam = enc.cameras[0]
@@ -62,4 +67,6 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         if fr:
             frame_strip(fr, out / f"rollout_{cond}.png")
             save_video(fr, out / f"rollout_{cond}.mp4")
+    summary["details"] = res.get("details", [])  # per episode: outcome, grasped, where the cap ended
+    (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary

@@ -22,7 +22,8 @@ import torch
 from torch.utils.data import DataLoader
 from tqdm.auto import tqdm
 
-from miccheck_data.views import PolicyFrames
+from miccheck_data.views import InMemoryFrames, PolicyFrames
+from miccheck_data.views.in_memory import sample_nbytes
 
 from ..metrics import plot_curves
 from .config import ACTConfig
@@ -45,6 +46,11 @@ class ACTTrainConfig:
     device: str = "cpu"
     chunk_size: int | None = None  # None = the preset's
     audio_window_s: float = AUDIO_WINDOW_S
+    audio_tokens: int = 1  # the audio window is split into this many time segments, one token each
+    # Read every frame into memory once (None: when it fits in cache_max_gb). Demonstration sets are small
+    # and trained for many epochs; decoding the same frames each epoch would cost more than the model.
+    cache_in_memory: bool | None = None
+    cache_max_gb: float = 4.0
 
 
 def _dist() -> tuple[int, int, int]:
@@ -62,6 +68,8 @@ def build_config(view: PolicyFrames, tc: ACTTrainConfig) -> ACTConfig:
               action_dim=view.action_dim, use_audio=tc.use_audio)
     if tc.use_audio:
         kw["audio_n_mels"] = view.audio_features.n_mels
+    if tc.use_audio:
+        kw["n_audio_tokens"] = tc.audio_tokens
     if tc.chunk_size:
         kw["chunk_size"] = tc.chunk_size
     return ACTConfig.paper(**kw) if tc.preset == "paper" else ACTConfig.small(**kw)
@@ -72,9 +80,6 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     tc = tc or ACTTrainConfig()
     world, rank, local = _dist()
     device = torch.device(f"cuda:{local}" if tc.device == "cuda" else tc.device)
-    if device.type == "cpu":
-        # Leave the cores the loader workers need: oversubscribed OpenMP threads spin and crawl.
-        torch.set_num_threads(max(1, (os.cpu_count() or 1) // world - tc.num_workers))
     out = Path(out)
     torch.manual_seed(tc.seed + rank)
     np.random.seed(tc.seed + rank)
@@ -108,10 +113,24 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         history, step = state["history"], state["step"]
     ddp = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
-    sampler = torch.utils.data.DistributedSampler(view, num_replicas=world, rank=rank, seed=tc.seed) if world > 1 else None
-    loader = DataLoader(view, batch_size=tc.batch_size, shuffle=sampler is None, sampler=sampler,
-                        num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
-                        generator=torch.Generator().manual_seed(tc.seed + step))
+    cache = tc.cache_in_memory
+    if cache is None:
+        cache = len(view) * sample_nbytes(view[0]) <= tc.cache_max_gb * 2**30
+    if device.type == "cpu":
+        # Leave the cores the loader workers need: oversubscribed OpenMP threads spin and crawl.
+        busy = 0 if cache else tc.num_workers
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // world - busy))
+    if cache:
+        frames = InMemoryFrames(view, num_workers=tc.num_workers, progress=progress and rank == 0)
+        # Same seed on every rank: each takes its own stride of one permutation.
+        generator = torch.Generator().manual_seed(tc.seed + step)
+        loader = _Epochs(lambda: frames.batches(tc.batch_size, generator=generator, rank=rank, world_size=world))
+        sampler = None
+    else:
+        sampler = torch.utils.data.DistributedSampler(view, num_replicas=world, rank=rank, seed=tc.seed) if world > 1 else None
+        loader = DataLoader(view, batch_size=tc.batch_size, shuffle=sampler is None, sampler=sampler,
+                            num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
+                            generator=torch.Generator().manual_seed(tc.seed + step))
     audio_mean = torch.tensor(feature_config.get("audio_mean", [0.0]))
     audio_std = torch.tensor(feature_config.get("audio_std", [1.0]))
     if rank == 0:
@@ -156,7 +175,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         epoch += 1
     bar.close()
     elapsed = time.perf_counter() - t0
-    result = {"steps": step, "seconds": round(elapsed, 1), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
+    result = {"steps": step, "seconds": round(elapsed, 1), "cached_in_memory": bool(cache), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
               "final_loss": history["loss"][-1] if history["loss"] else None, "world_size": world}
     if rank == 0:
         (out / "history.json").write_text(json.dumps(history, indent=1))
@@ -166,6 +185,16 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     if world > 1:
         torch.distributed.barrier()
     return result
+
+
+class _Epochs:
+    """Iterable whose every ``iter()`` is a fresh epoch from ``make()`` (as a DataLoader behaves)."""
+
+    def __init__(self, make):
+        self.make = make
+
+    def __iter__(self):
+        return iter(self.make())
 
 
 def _audio_window(seconds: float):
@@ -192,11 +221,14 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--audio-window", type=float, default=AUDIO_WINDOW_S)
+    ap.add_argument("--audio-tokens", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args(argv)
     r = train_act(a.dataset, a.out, ACTTrainConfig(steps=a.steps, batch_size=a.batch_size, preset=a.preset,
                                                     use_audio=not a.no_audio, num_workers=a.workers,
-                                                    device=a.device, seed=a.seed), resume=a.resume)
+                                                    device=a.device, seed=a.seed, audio_window_s=a.audio_window,
+                                                    audio_tokens=a.audio_tokens), resume=a.resume)
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(r))
     if torch.distributed.is_initialized():
