@@ -42,16 +42,18 @@ def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio):
     assert set(s["success_rate"]) == {"has_screw", "no_screw"}
     saved = json.loads((run / "eval_sound_sorting.json").read_text())
     assert saved["use_audio"] is use_audio
+    assert len(saved["details"]) == 2 and {"grasped", "outcome", "cap_xyz"} <= set(saved["details"][0])
     if use_audio:
         assert (run / "rollout_has_screw.png").exists()
 
 
-def test_resume_continues(demos, tmp_path):
+@pytest.mark.parametrize("cache", [True, False])
+def test_resume_continues(demos, tmp_path, cache):
     run = tmp_path / "run"
-    train_act(demos, run, ACTTrainConfig(steps=4, batch_size=4, num_workers=0, log_every=2), progress=False)
-    r = train_act(demos, run, ACTTrainConfig(steps=8, batch_size=4, num_workers=0, log_every=2), resume=True,
-                  progress=False)
-    assert r["steps"] == 8
+    kw = dict(batch_size=4, num_workers=0, log_every=2, cache_in_memory=cache)
+    train_act(demos, run, ACTTrainConfig(steps=4, **kw), progress=False)
+    r = train_act(demos, run, ACTTrainConfig(steps=8, **kw), resume=True, progress=False)
+    assert r["steps"] == 8 and r["cached_in_memory"] is cache
     assert json.loads((run / "history.json").read_text())["step"] == [2, 4, 6, 8]
 
 

@@ -257,3 +257,28 @@ def test_views_over_filtered_subset(tmp_path):
     assert len(view.episodes) == 2
     aw = AudioWindows(ds, where={"object": ["plush_toy"]}, window=WindowSpec(0.5))
     assert len(aw) == 2 and aw.classes == ["plush_toy"]
+
+
+def test_in_memory_frames_hold_the_view_and_shard_one_permutation(tmp_path):
+    from miccheck_data.views import InMemoryFrames
+
+    ds = _click_dataset(tmp_path / "d", n_episodes=2, seconds=1.0)
+    view = PolicyFrames(ds, chunk_size=10, audio="raw")
+    frames = InMemoryFrames(view, batch_size=16, progress=False)
+    assert len(frames) == len(view)
+    for i in (0, 17, len(view) - 1):
+        for k, v in view[i].items():
+            assert torch.equal(torch.as_tensor(v), frames[i][k]), k
+    assert frames.tensors["observation.images.cam"].dtype == torch.uint8
+    assert frames.tensors["observation.audio_raw"].dtype == torch.int16
+    # Same generator seed on two "ranks": disjoint strides of one permutation that cover every index.
+    seen = []
+    for rank in range(2):
+        g = torch.Generator().manual_seed(3)
+        seen += [b["frame_index"] * 1000 + b["episode_index"]
+                 for b in frames.batches(4, generator=g, rank=rank, world_size=2, drop_last=False)]
+    keys = torch.cat(seen)
+    assert len(keys) == len(view) and len(set(keys.tolist())) == len(view)
+    a = [b["frame_index"] for b in frames.batches(4, generator=torch.Generator().manual_seed(3))]
+    b = [b["frame_index"] for b in frames.batches(4, generator=torch.Generator().manual_seed(3))]
+    assert all(torch.equal(x, y) for x, y in zip(a, b)) and all(len(x) == 4 for x in a)
