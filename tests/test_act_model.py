@@ -73,7 +73,7 @@ def test_no_audio_means_no_audio_parameters_and_no_audio_input():
     model = ACT(config)
     assert not hasattr(model, "audio_encoder")
     assert not any("audio" in name for name, _ in model.named_parameters())
-    assert model.encoder_1d_feature_pos_embed.num_embeddings == 2  # latent, state
+    assert model.encoder_1d_feature_pos_embed.num_embeddings == 3  # latent, state, image keypoints
     batch = make_batch(config)
     assert "observation.audio" not in batch
     loss, _ = model.compute_loss(batch)
@@ -324,3 +324,27 @@ def test_pretrained_backbone_is_read_from_a_local_file(tmp_path):
     assert torch.equal(model.backbone.layer4[1].bn2.running_var, reference.layer4[1].bn2.running_var)
     with pytest.raises(FileNotFoundError):
         ACT(ACTConfig.small(backbone="resnet18", pretrained_backbone_path=str(tmp_path / "missing.pth")))
+
+
+def test_keypoints_follow_a_bright_spot_with_sub_cell_precision():
+    from miccheck_models.act.model import SpatialSoftArgmax
+
+    kp = SpatialSoftArgmax(1, 1)
+    with torch.no_grad():
+        kp.conv.weight.fill_(20.0)
+        kp.conv.bias.zero_()
+    for col in (3, 4, 5, 11):  # a 12x16 map: positions finer than a stride-32 token (a third of the width)
+        x = torch.zeros(1, 1, 12, 16)
+        x[0, 0, 6, col] = 1.0
+        (px, py), = kp(x)[0].tolist()
+        assert abs(px - (-1 + 2 * col / 15)) < 0.05 and abs(py - (-1 + 2 * 6 / 11)) < 0.05
+
+
+def test_keypoint_tokens_per_camera_and_paper_preset_has_none():
+    config = ACTConfig.small(camera_names=("a", "b"), n_image_keypoints=8)
+    model = ACT(config)
+    assert model.encoder_1d_feature_pos_embed.num_embeddings == 2 + 1 + 2  # latent, state, audio, 2 cameras
+    loss, _ = model.compute_loss(make_batch(config))
+    loss.backward()
+    assert model.image_keypoints.conv.weight.grad.abs().sum() > 0
+    assert ACTConfig.paper().n_image_keypoints == 0

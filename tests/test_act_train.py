@@ -85,3 +85,15 @@ def test_rollout_through_the_recorder_stand_ins(demos, tmp_path):
     ep = ds.reader(0)
     assert len(ep.robot) >= 5 and ep.audio().n_samples > 48_000  # control rate depends on the machine's load
     assert validate_path(tmp_path / "ro") == []
+
+
+def test_lr_schedule_warms_up_then_decays_to_five_percent():
+    from miccheck_models.act.config import ACTConfig
+    from miccheck_models.act.train import lr_factor
+
+    cfg = ACTConfig.small()
+    f = [lr_factor(s, cfg, 1000) for s in range(1000)]
+    assert f[0] == pytest.approx(1 / 200) and f[199] == pytest.approx(1.0)
+    assert all(a >= b for a, b in zip(f[200:], f[201:]))  # monotone decay after the warmup
+    assert f[-1] == pytest.approx(0.05, abs=1e-3)
+    assert lr_factor(500, ACTConfig.paper(), 1000) == 1.0  # the paper's constant rate

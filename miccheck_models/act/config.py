@@ -18,6 +18,7 @@ from typing import Any
 
 BACKBONES = ("resnet18", "tiny")
 ACTIVATIONS = ("relu", "gelu")
+LR_SCHEDULES = ("constant", "cosine")
 
 # Fields stored as tuples; JSON turns them into lists, from_dict turns them back.
 _TUPLE_FIELDS = ("camera_names", "image_size", "audio_channels")
@@ -44,6 +45,10 @@ class ACTConfig:
     # None: random init. Nothing is ever downloaded.
     pretrained_backbone_path: str | None = None
     replace_final_stride_with_dilation: bool = False
+    # Spatial soft-argmax keypoints (Levine et al. 2016) from the stride-8 feature map: K expected (x, y)
+    # image positions per camera, one extra token per camera. Stride-32 tokens place a small object only
+    # to within a cell (a third of a 96x128 image); keypoints give sub-cell positions. 0: none (as in ACT).
+    n_image_keypoints: int = 0
 
     # --- transformer ---
     pre_norm: bool = False  # False: post-norm, as in the paper
@@ -72,6 +77,8 @@ class ACTConfig:
     optimizer_weight_decay: float = 1e-4
     optimizer_lr_backbone: float = 1e-5
     grad_clip_norm: float = 10.0
+    lr_schedule: str = "constant"  # "constant" (ACT) or "cosine": linear warmup, then cosine decay to 5%
+    lr_warmup_steps: int = 0
 
     def __post_init__(self) -> None:
         for name in _TUPLE_FIELDS:
@@ -107,6 +114,8 @@ class ACTConfig:
         need(self.latent_dim > 0, "latent_dim must be positive (the latent token is always present)")
         need(0.0 <= self.dropout < 1.0, "dropout must be in [0, 1)")
         need(self.n_audio_tokens >= 1, "n_audio_tokens must be >= 1")
+        need(self.n_image_keypoints >= 0, "n_image_keypoints must be >= 0")
+        need(self.lr_schedule in LR_SCHEDULES, f"lr_schedule must be one of {LR_SCHEDULES}")
         need(self.audio_n_mels >= 1 and len(self.audio_channels) >= 1, "bad audio encoder settings")
 
     # --- derived names ---
@@ -139,9 +148,10 @@ class ACTConfig:
     @classmethod
     def small(cls, **overrides: Any) -> "ACTConfig":
         """A CPU-sized ACT for tests and demos: tiny conv backbone at 96x128, dim 128, 4 heads, FFN 256,
-        2 encoder / 1 decoder / 1 VAE-encoder layers, latent 16, chunk 50, audio convs (16, 32, 64), lr 1e-4
-        (the tiny backbone is trained from scratch, so it also gets 1e-4). Pass backbone="resnet18" for the
-        paper's backbone (then consider optimizer_lr_backbone=1e-5 with ImageNet weights)."""
+        2 encoder / 1 decoder / 1 VAE-encoder layers, latent 16, chunk 50, audio convs (16, 32, 64), 32 image
+        keypoints, lr 3e-4 with 200 warmup steps and cosine decay (the tiny backbone is trained from
+        scratch, so it gets the same lr). Pass backbone="resnet18" for the paper's backbone (then consider
+        optimizer_lr_backbone=1e-5 with ImageNet weights)."""
         settings: dict[str, Any] = dict(
             image_size=(96, 128),
             backbone="tiny",
@@ -155,8 +165,11 @@ class ACTConfig:
             latent_dim=16,
             n_vae_encoder_layers=1,
             audio_channels=(16, 32, 64),
-            optimizer_lr=1e-4,
-            optimizer_lr_backbone=1e-4,
+            n_image_keypoints=32,
+            optimizer_lr=3e-4,
+            optimizer_lr_backbone=3e-4,
+            lr_schedule="cosine",
+            lr_warmup_steps=200,
         )
         return cls._preset(settings, overrides)
 

@@ -209,6 +209,29 @@ def build_backbone(config: ACTConfig) -> tuple[nn.Module, int]:
     return backbone, resnet.fc.in_features
 
 
+#: Where each backbone reaches stride 8 (128 channels): the map the keypoints are read from.
+_STRIDE8_SPLIT = {"tiny": 9, "resnet18": 6}  # tiny: 3 conv blocks; resnet18: conv1 .. layer2
+_STRIDE8_CHANNELS = 128
+
+
+class SpatialSoftArgmax(nn.Module):
+    """Feature map (B, C, h, w) -> (B, K, 2): the expected (x, y) in [-1, 1] under a softmax over the
+    image of each of K learned 1x1-conv keypoint maps (Levine et al., 2016)."""
+
+    def __init__(self, in_channels: int, n_keypoints: int):
+        super().__init__()
+        self.conv = nn.Conv2d(in_channels, n_keypoints, kernel_size=1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        logits = self.conv(x)
+        h, w = logits.shape[-2:]
+        weights = logits.flatten(2).softmax(dim=-1)  # (B, K, h*w)
+        ys = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=weights.dtype)
+        xs = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=weights.dtype)
+        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+        return weights @ torch.stack([gx.flatten(), gy.flatten()], dim=-1)  # (B, K, 2)
+
+
 def load_resnet_state_dict(path: str | Path) -> dict[str, Tensor]:
     """Read a local ResNet state dict (.safetensors, or a torch .pth/.pt holding a plain state dict)."""
     path = Path(path)
@@ -277,6 +300,10 @@ class ACT(nn.Module):
         # Image backbone (shared by all cameras) + 1x1 conv projection to dim_model.
         self.backbone, backbone_channels = build_backbone(config)
         self.encoder_img_feat_input_proj = nn.Conv2d(backbone_channels, d, kernel_size=1)
+        n_keypoint_tokens = len(config.camera_names) if config.n_image_keypoints else 0
+        if config.n_image_keypoints:
+            self.image_keypoints = SpatialSoftArgmax(_STRIDE8_CHANNELS, config.n_image_keypoints)
+            self.keypoint_input_proj = nn.Linear(2 * config.n_image_keypoints, d)
 
         # Audio encoder (absent, with no parameters, when use_audio is False).
         n_audio = config.n_audio_tokens if config.use_audio else 0
@@ -286,7 +313,7 @@ class ACT(nn.Module):
         # Transformer encoder inputs: latent, state and audio tokens with learned position embeddings.
         self.encoder_robot_state_input_proj = nn.Linear(config.state_dim, d)
         self.encoder_latent_input_proj = nn.Linear(config.latent_dim, d)
-        self.encoder_1d_feature_pos_embed = nn.Embedding(2 + n_audio, d)
+        self.encoder_1d_feature_pos_embed = nn.Embedding(2 + n_audio + n_keypoint_tokens, d)
 
         # Transformer; the decoder's queries are learned embeddings, one per action in the chunk.
         self.encoder = Encoder(config, config.n_encoder_layers)
@@ -325,9 +352,11 @@ class ACT(nn.Module):
         z = mu + (0.5 * logvar).exp() * torch.randn_like(mu)
         return z, mu, logvar
 
-    def image_tokens(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """Feature-map pixels of every camera as tokens (B, N, D) and their 2-D position embeddings (N, D)."""
-        tokens, pos = [], []
+    def image_tokens(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor | None]:
+        """Feature-map pixels of every camera as tokens (B, N, D), their 2-D position embeddings (N, D),
+        and with ``n_image_keypoints`` one keypoint token per camera (B, cameras, D), else None."""
+        tokens, pos, keypoints = [], [], []
+        split = _STRIDE8_SPLIT[self.config.backbone]
         for key in self.config.image_keys:
             if key not in batch:
                 raise KeyError(f"batch is missing {key!r} (camera_names={list(self.config.camera_names)})")
@@ -337,11 +366,17 @@ class ACT(nn.Module):
             if tuple(image.shape[-2:]) != tuple(self.config.image_size):
                 raise ValueError(f"{key}: expected H, W = {self.config.image_size}, got {tuple(image.shape[-2:])}")
             x = (image.float() / 255.0 - self.image_mean) / self.image_std
-            features = self.backbone(x)  # (B, C, h, w)
+            if self.config.n_image_keypoints:
+                mid = self.backbone[:split](x)  # stride 8
+                features = self.backbone[split:](mid)
+                keypoints.append(self.keypoint_input_proj(self.image_keypoints(mid).flatten(1)))
+            else:
+                features = self.backbone(x)  # (B, C, h, w)
             h, w = features.shape[-2:]
             tokens.append(self.encoder_img_feat_input_proj(features).flatten(2).transpose(1, 2))
             pos.append(sinusoidal_2d(h, w, self.config.dim_model, features.device))
-        return torch.cat(tokens, dim=1), torch.cat(pos, dim=0)
+        kp = torch.stack(keypoints, dim=1) if keypoints else None
+        return torch.cat(tokens, dim=1), torch.cat(pos, dim=0), kp
 
     def audio_tokens(self, batch: dict[str, Tensor]) -> Tensor:
         if "observation.audio" not in batch:
@@ -362,11 +397,13 @@ class ACT(nn.Module):
         B = state.shape[0]
         z, mu, logvar = self.encode_latent(batch)
 
-        # Encoder input: [latent, state, audio...] (learned pos) + [image pixels...] (sinusoidal pos).
+        # Encoder input: [latent, state, audio..., keypoints...] (learned pos) + [image pixels...] (sinusoidal pos).
         tokens_1d = [self.encoder_latent_input_proj(z)[:, None], self.encoder_robot_state_input_proj(state)[:, None]]
         if self.config.use_audio:
             tokens_1d.append(self.audio_tokens(batch))
-        img_tokens, img_pos = self.image_tokens(batch)
+        img_tokens, img_pos, keypoint_tokens = self.image_tokens(batch)
+        if keypoint_tokens is not None:
+            tokens_1d.append(keypoint_tokens)
         tokens = torch.cat([*tokens_1d, img_tokens], dim=1)  # (B, S, D)
         pos = torch.cat([self.encoder_1d_feature_pos_embed.weight, img_pos.to(tokens.dtype)], dim=0)  # (S, D)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass
@@ -103,7 +104,8 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
 
     model = ACT(config).to(device)
     opt = make_optimizer(model, config)
-    history = {"step": [], "loss": [], "l1": [], "kl": []}
+    base_lrs = [g["lr"] for g in opt.param_groups]  # before a resumed state overwrites them with decayed ones
+    history = {"step": [], "loss": [], "l1": [], "kl": [], "lr": []}
     step = 0
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
@@ -111,6 +113,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         history, step = state["history"], state["step"]
+        history.setdefault("lr", [])
     ddp = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
     cache = tc.cache_in_memory
@@ -157,6 +160,9 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
+            factor = lr_factor(step, config, tc.steps)
+            for group, base in zip(opt.param_groups, base_lrs):
+                group["lr"] = base * factor
             opt.step()
             step += 1
             steps_run += 1
@@ -167,6 +173,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                 history["loss"].append(float(arr[:, 0].mean()))
                 history["l1"].append(float(arr[:, 1].mean()))
                 history["kl"].append(float(arr[:, 2].mean()))
+                history["lr"].append(base_lrs[0] * factor)
                 running = []
                 bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}")
             bar.update(1)
@@ -185,6 +192,18 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     if world > 1:
         torch.distributed.barrier()
     return result
+
+
+def lr_factor(step: int, config: ACTConfig, total_steps: int) -> float:
+    """Multiplier of the configured learning rates at ``step`` (0-based) of ``total_steps``."""
+    if config.lr_schedule == "constant":
+        return 1.0
+    warmup = config.lr_warmup_steps
+    if step < warmup:
+        return (step + 1) / warmup
+    progress = min(1.0, (step - warmup) / max(1, total_steps - warmup))
+    # Cosine to 5% of the peak: the last steps refine at a small rate instead of stopping.
+    return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
 class _Epochs:
