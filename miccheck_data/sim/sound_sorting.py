@@ -940,9 +940,12 @@ class ScriptedExpert:
         grasp_z = CAP_HEIGHT / 2 + u(-0.002, 0.002)
         hover_z, lift_z = u(0.065, 0.08), u(0.095, 0.11)
         idle, t_approach, t_descend = u(0.15, 0.5), u(1.1, 1.5), u(0.6, 0.8)
-        t_close, t_hold, t_lift = u(0.35, 0.5), u(0.15, 0.3), u(0.7, 1.0)
-        shake_hz, shake_cycles = u(2.5, 3.5), int(rng.integers(3, 5))
-        shake_amp, elbow_share = u(10, 14), u(0.3, 0.6)
+        # The lift and the shake are one practised gesture (narrow ranges): a policy that sees one frame
+        # of joint positions cannot tell the phase of an oscillation whose start time and frequency vary
+        # widely between demonstrations, and averaging over phases teaches it a shake too weak to rattle.
+        t_close, t_hold, t_lift = u(0.35, 0.5), u(0.15, 0.3), u(0.8, 0.9)
+        shake_hz, shake_cycles = u(2.9, 3.1), int(rng.integers(3, 5))
+        shake_amp, elbow_share = u(11.5, 12.5), u(0.4, 0.5)
         t_listen = u(0.25, 0.5)
         drop_jitter = u(-0.012, 0.012, 2)
         drop_hover_z, drop_z = u(0.095, 0.11), u(0.07, 0.085)
