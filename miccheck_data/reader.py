@@ -75,6 +75,11 @@ class AudioStream(_Stream):
         self.blocks = reader._read_small(f"{self.group_path}/blocks")
         if self.blocks.dtype.names is None or set(schema.BLOCK_DTYPE.names) - set(self.blocks.dtype.names):
             raise self._fail("blocks", "capture-block table lacks fields " + ", ".join(schema.BLOCK_DTYPE.names))
+        # Contiguous int64 columns for the per-sample scalar lookups of views (field views of a
+        # structured array make every searchsorted copy).
+        self._block_time = np.ascontiguousarray(self.blocks["host_time_ns"], dtype=np.int64)
+        self._block_first = np.ascontiguousarray(self.blocks["first_sample"], dtype=np.int64)
+        self._block_n = np.ascontiguousarray(self.blocks["n_samples"], dtype=np.int64)
         pcm = self._ds("pcm")
         if pcm.dtype != np.int16 or pcm.ndim != 2:
             raise self._fail("pcm", f"expected int16 (samples, channels), found {pcm.dtype} {pcm.shape}")
@@ -107,7 +112,17 @@ class AudioStream(_Stream):
 
     def index_at(self, t_ns) -> np.ndarray:
         """Number of samples strictly before ``t_ns`` = index of the first sample at or after it."""
+        if np.ndim(t_ns) == 0:
+            return np.int64(self._index_at_scalar(int(t_ns)))
         return schema.samples_before_ns(self.blocks, self.sample_rate, t_ns)
+
+    def _index_at_scalar(self, t: int) -> int:
+        # schema.samples_before_ns for one time, in Python integers (exact; what views call per sample).
+        b = int(np.searchsorted(self._block_time, t, side="left")) - 1
+        if b < 0:
+            return 0
+        count = -((-(t - int(self._block_time[b])) * self.sample_rate) // 1_000_000_000)
+        return int(self._block_first[b]) + min(max(count, 0), int(self._block_n[b]))
 
     def slice_time(self, t0_ns: int, t1_ns: int) -> np.ndarray:
         """Every sample with ``t0_ns <= time < t1_ns``, exact to the sample."""

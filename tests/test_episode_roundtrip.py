@@ -79,6 +79,10 @@ def test_audio_times_are_exact_integers_and_gaps_visible(tmp_path):
     assert int(mic.index_at(T0 + 20834)) == 2
     assert int(mic.index_at(T0 + 30_000_000)) == 960  # inside the gap -> next block
     np.testing.assert_array_equal(mic.slice_time(T0 + 10_000_000, T0 + 70_000_000), np.ones((480, 2), np.int16))
+    # The scalar fast path equals the vectorised lookup everywhere, gap and edges included.
+    ts = np.concatenate([np.arange(T0 - 50_000, T0 + 90_000_000, 7_919), [T0 + 9_999_999, T0 + 70_000_000]])
+    vec = mic.index_at(ts)
+    assert [int(mic.index_at(int(t))) for t in ts] == vec.tolist()
     w = mic.window_ending_at(T0 + 20834, 4)
     np.testing.assert_array_equal(w[:2], 0)  # zero-padded before the start
     np.testing.assert_array_equal(w[2:], np.arange(4, dtype=np.int16).reshape(2, 2))
