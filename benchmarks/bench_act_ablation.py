@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--audio-window", type=float, default=0.2, help="seconds of audio per observation (paper: 0.2)")
     ap.add_argument("--audio-tokens", type=int, default=1, help="tokens the audio window is split into")
+    ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
     ap.add_argument("--n-action-steps", type=int, nargs="+", default=[None],
                     help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
@@ -42,7 +43,8 @@ def main() -> None:
         t0 = time.perf_counter()
         tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size, use_audio=use_audio,
                                                  seed=args.seed, audio_window_s=args.audio_window,
-                                                 audio_tokens=args.audio_tokens))
+                                                 audio_tokens=args.audio_tokens,
+                                                 state_velocity=args.state_velocity))
         t1 = time.perf_counter()
         for k in args.n_action_steps:
             t1 = time.perf_counter()
@@ -55,7 +57,7 @@ def main() -> None:
                          "train_s": round(tr["seconds"]), "eval_s": round(t2 - t1), "final_loss": tr["final_loss"]})
             print(json.dumps(rows[-1]), flush=True)
     print(f"\nsound sorting, small ACT preset, {args.demos} demos, {args.steps} steps, audio window "
-          f"{args.audio_window} s in {args.audio_tokens} token(s), temporal ensembling {args.temporal_ensemble}, "
+          f"{args.audio_window} s in {args.audio_tokens} token(s), state velocity {args.state_velocity}, temporal ensembling {args.temporal_ensemble}, "
           f"{args.episodes} closed-loop episodes per condition")
     print(f"{'input':<14s} {'steps/chunk':>11s} {'has_screw':>9s} {'no_screw':>9s} {'overall':>8s} {'missed':>6s} "
           f"{'train s':>8s} {'eval s':>7s}")

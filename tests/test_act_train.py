@@ -97,3 +97,27 @@ def test_lr_schedule_warms_up_then_decays_to_five_percent():
     assert all(a >= b for a, b in zip(f[200:], f[201:]))  # monotone decay after the warmup
     assert f[-1] == pytest.approx(0.05, abs=1e-3)
     assert lr_factor(500, ACTConfig.paper(), 1000) == 1.0  # the paper's constant rate
+
+
+def test_state_velocity_matches_between_view_and_runtime(demos, tmp_path):
+    from miccheck_data.views import PolicyFrames
+
+    run = tmp_path / "run"
+    train_act(demos, run, ACTTrainConfig(steps=2, batch_size=2, num_workers=0, state_velocity=True, use_audio=False),
+              progress=False)
+    policy = ACTPolicy.load(run)
+    assert policy.config.state_dim == 12
+    view = PolicyFrames(demos, audio=None, state_velocity=True)
+    enc = ObservationEncoder(policy)
+    states = view.episodes[0].robot.state()
+    image = np.zeros((96, 128, 3), np.uint8)
+    got = [enc.encode({"front": image}, s)["observation.state"] for s in states[:30]]
+    for f in range(30):  # the runtime's velocities are the view's, frame by frame
+        i = int(np.flatnonzero((view.episode_index == 0) & (view.frame_index == f))[0]) if f in view.frame_index[view.episode_index == 0] else None
+        if i is not None:
+            np.testing.assert_allclose(got[f], view[i]["observation.state"].numpy(), rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(got[0][6:], 0.0)
+    enc.reset()
+    assert np.allclose(enc.encode({"front": image}, states[5])["observation.state"][6:], 0.0)
+    s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=False)
+    assert set(s["success_rate"]) == {"has_screw", "no_screw"}

@@ -6,13 +6,17 @@ Sample ``i`` is control frame ``f`` of some episode, at time ``t = robot.time_ns
 key                            value                                  notes
 =============================  =====================================  ==========================================
 ``observation.images.<cam>``   uint8 (3, H, W)                        latest capture at or before ``t``
-``observation.state``          float32 (joints,)                      state at frame ``f``
+``observation.state``          float32 (joints,)                      state at frame ``f`` (+ velocities, below)
 ``observation.audio``          float32 (1, n_mels, frames)            log-Mel (dB) of the window ending at ``t``
 ``observation.audio_raw``      int16 (channels, samples)              instead, with ``audio="raw"``
 ``action``                     float32 (chunk, action_dims)           actions ``f .. f + chunk - 1``, zero-padded
 ``action_is_pad``              bool (chunk,)                          True where the chunk ran past the episode
 ``episode_index``, ``frame_index``, ``timestamp_ns``                  int64 bookkeeping
 =============================  =====================================  ==========================================
+
+``state_velocity=True`` appends the joint velocities (backward difference times
+the control rate, units per second) to ``observation.state``: one frame of
+positions cannot tell which way an oscillation (a shake) is going.
 
 Control frames before every named camera has delivered a frame are skipped
 (there is no image yet that would not come from the future). Files are opened
@@ -39,12 +43,21 @@ from ._source import resolve_episodes
 AUDIO_MODES = ("logmel", "raw", None)
 
 
+def joint_velocity(state: np.ndarray, control_rate_hz: float) -> np.ndarray:
+    """Backward difference of joint positions (frames, joints) in units per second; zero at frame 0.
+    The policy runtime computes the same from its last two states (``ObservationEncoder``)."""
+    v = np.zeros_like(state, dtype=np.float32)
+    v[1:] = (state[1:] - state[:-1]) * np.float32(control_rate_hz)
+    return v
+
+
 class PolicyFrames(TorchDataset):
     def __init__(self, source, *, cameras: list[str] | None = None, chunk_size: int = 100,
                  chunk: WindowSpec | None = None, audio: str | None = "logmel",
                  audio_window: WindowSpec = WindowSpec(0.2, align="causal"),
                  audio_features: LogMelConfig | None = None, mic: str | None = None,
-                 image_size: tuple[int, int] | None = None, where: dict | None = None, split: str | None = None):
+                 image_size: tuple[int, int] | None = None, where: dict | None = None, split: str | None = None,
+                 state_velocity: bool = False):
         if audio not in AUDIO_MODES:
             raise ValueError(f"audio must be one of {AUDIO_MODES}, got {audio!r}")
         self.episodes = resolve_episodes(source, where, split)
@@ -57,6 +70,7 @@ class PolicyFrames(TorchDataset):
         self.audio_window = audio_window
         self.mic = mic
         self.image_size = image_size
+        self.state_velocity = state_velocity
         if audio is not None:
             self.sample_rate = first.audio(mic).sample_rate
             self.audio_samples = audio_window.length(self.sample_rate)
@@ -82,7 +96,10 @@ class PolicyFrames(TorchDataset):
                     raise DatasetError(ep.path, f"audio/{a.name}", f"{a.sample_rate} Hz; other episodes have {self.sample_rate} Hz")
             r = ep.robot
             times = r.time_ns
-            self._robot.append((times, r.state(), r.action()))
+            state = r.state()
+            if self.state_velocity:
+                state = np.concatenate([state, joint_velocity(state, self.control_rate_hz)], axis=1)
+            self._robot.append((times, state, r.action()))
             cams = [ep.camera(c).time_ns for c in self.cameras]
             self._cam_times.append(cams)
             first_ok = max([int(np.searchsorted(times, ct[0])) if len(ct) else len(times) for ct in cams] or [0])

@@ -46,7 +46,7 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
 
     t0 = time.perf_counter()
     res = evaluate_policy(policy_fn, episodes_per_condition=episodes_per_condition, seed=seed,
-                          reset_fn=lambda info: policy.reset(), image_size=enc.image_size,
+                          reset_fn=lambda info: (policy.reset(), enc.reset()), image_size=enc.image_size,
                           history_s=max(0.5, enc.n_samples / enc.sample_rate) if enc.use_audio else 0.5,
                           record_frames=save_frames)
     out = Path(out) if out else run

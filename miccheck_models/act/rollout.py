@@ -32,6 +32,7 @@ class PolicyActionSource:
             return None  # no fresh joint reading: hold rather than act on a stale state
         if self._last_elapsed is None or observation.elapsed_s < self._last_elapsed:
             self.policy.reset()
+            self.encoder.reset()
         self._last_elapsed = observation.elapsed_s
         images = {}
         for cam in self.encoder.cameras:

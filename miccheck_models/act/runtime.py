@@ -31,6 +31,9 @@ class ObservationEncoder:
         self.cameras = fc.get("cameras", [k.split(".")[-1] for k in self.config.image_keys])
         self.image_size = tuple(fc.get("image_size", self.config.image_size))
         self.use_audio = self.config.use_audio
+        self.state_velocity = bool(fc.get("state_velocity", False))
+        self.control_rate_hz = float(fc.get("control_rate_hz", 50.0))
+        self._previous_state = None
         if self.use_audio:
             cfg = LogMelConfig(**fc["logmel"])
             self.sample_rate = cfg.input_sample_rate or cfg.sample_rate
@@ -51,10 +54,21 @@ class ObservationEncoder:
             wav = torch.from_numpy(window.T.astype(np.float32)).mean(0, keepdim=True) / 32768.0
             return normalize_audio(self.logmel(wav), self.mean, self.std).numpy()
 
+    def reset(self) -> None:
+        """Start of an episode: the next state has no predecessor (velocity zero, as in training)."""
+        self._previous_state = None
+
     def encode(self, images: dict, state: np.ndarray, audio: np.ndarray | None = None) -> dict:
+        """Call once per control step (with ``state_velocity`` the velocity is the difference to the
+        previous call's state times the control rate)."""
         import cv2
 
-        obs = {"observation.state": np.asarray(state, np.float32)}
+        state = np.asarray(state, np.float32)
+        if self.state_velocity:
+            previous = state if self._previous_state is None else self._previous_state
+            self._previous_state = state.copy()
+            state = np.concatenate([state, (state - previous) * np.float32(self.control_rate_hz)])
+        obs = {"observation.state": state}
         for cam in self.cameras:
             img = images[cam]
             if img.shape[:2] != self.image_size:

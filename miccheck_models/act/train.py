@@ -48,6 +48,7 @@ class ACTTrainConfig:
     chunk_size: int | None = None  # None = the preset's
     audio_window_s: float = AUDIO_WINDOW_S
     audio_tokens: int = 1  # the audio window is split into this many time segments, one token each
+    state_velocity: bool = False  # append joint velocities to the state (PolicyFrames(state_velocity=True))
     # Read every frame into memory once (None: when it fits in cache_max_gb). Demonstration sets are small
     # and trained for many epochs; decoding the same frames each epoch would cost more than the model.
     cache_in_memory: bool | None = None
@@ -89,12 +90,13 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     # Audio features default to the paper's policy settings at the recording's own rate.
     view = PolicyFrames(dataset, cameras=[tc.camera] if tc.camera else None, chunk_size=preset_chunk,
                         audio="logmel" if tc.use_audio else None,
-                        audio_window=_audio_window(tc.audio_window_s))
+                        audio_window=_audio_window(tc.audio_window_s), state_velocity=tc.state_velocity)
     if tc.preset == "small" and view.image_shape()[0] > 128:
         view.image_size = (96, 128)  # the small preset's images; frames are resized per sample
     config = build_config(view, tc)
     stats = view.stats()
     feature_config = {"audio_window_s": tc.audio_window_s, "cameras": list(view.cameras),
+                      "state_velocity": tc.state_velocity,
                       "image_size": list(view.image_shape()), "control_rate_hz": view.control_rate_hz}
     if tc.use_audio:
         feature_config["logmel"] = view.audio_features.to_dict()
@@ -242,12 +244,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--audio-window", type=float, default=AUDIO_WINDOW_S)
     ap.add_argument("--audio-tokens", type=int, default=1)
+    ap.add_argument("--state-velocity", action="store_true")
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args(argv)
     r = train_act(a.dataset, a.out, ACTTrainConfig(steps=a.steps, batch_size=a.batch_size, preset=a.preset,
                                                     use_audio=not a.no_audio, num_workers=a.workers,
                                                     device=a.device, seed=a.seed, audio_window_s=a.audio_window,
-                                                    audio_tokens=a.audio_tokens), resume=a.resume)
+                                                    audio_tokens=a.audio_tokens, state_velocity=a.state_velocity),
+                  resume=a.resume)
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(r))
     if torch.distributed.is_initialized():
