@@ -107,7 +107,6 @@ CAP_START_X = (0.165, 0.210)  # where reset() places the cap (its centre)
 CAP_START_Y = (-0.030, 0.030)
 
 GRAVITY = 9.81
-SHAKE_RISE_M_S = 0.02  # the expert's shake rises at this rate (m/s)
 
 #: Labels every episode of this task carries (plus "condition").
 LABELS_BASE = {"task": "sound_sorting", "object": "cap", "interaction": "shake"}
@@ -939,14 +938,11 @@ class ScriptedExpert:
         pose = lambda xyz, grip: inverse_kinematics(xyz, roll_deg=roll, gripper=grip)  # noqa: E731
         grasp_xy = cap[:2] + rng.normal(0, 0.002, 2)
         grasp_z = CAP_HEIGHT / 2 + u(-0.002, 0.002)
-        hover_z, lift_z = u(0.065, 0.08), u(0.085, 0.095)
+        hover_z, lift_z = u(0.065, 0.08), u(0.095, 0.11)
         idle, t_approach, t_descend = u(0.15, 0.5), u(1.1, 1.5), u(0.6, 0.8)
-        # The lift and the shake are one practised gesture (narrow ranges): a policy that sees one frame
-        # of joint positions cannot tell the phase of an oscillation whose start time and frequency vary
-        # widely between demonstrations, and averaging over phases teaches it a shake too weak to rattle.
-        t_close, t_hold, t_lift = u(0.35, 0.5), u(0.15, 0.3), u(0.8, 0.9)
-        shake_hz, shake_cycles = u(2.9, 3.1), int(rng.integers(3, 5))
-        shake_amp, elbow_share = u(11.5, 12.5), u(0.4, 0.5)
+        t_close, t_hold, t_lift = u(0.35, 0.5), u(0.15, 0.3), u(0.7, 1.0)
+        shake_hz, shake_cycles = u(2.5, 3.5), int(rng.integers(3, 5))
+        shake_amp, elbow_share = u(10, 14), u(0.3, 0.6)
         t_listen = u(0.25, 0.5)
         drop_jitter = u(-0.012, 0.012, 2)
         drop_hover_z, drop_z = u(0.095, 0.11), u(0.07, 0.085)
@@ -975,15 +971,11 @@ class ScriptedExpert:
         window[:fade_n] = ramp
         window[-fade_n:] = np.minimum(window[-fade_n:], ramp[::-1])
         wave = np.sin(2 * np.pi * shake_hz * t) * window
-        # The shake rises at a fixed rate: shaking in place would end in the pose it started from, and a
-        # policy that sees one frame could not tell "about to shake" from "just shook"; the height says
-        # how far into the shake it is.
-        shake = np.stack([pose([*grasp_xy, lift_z + SHAKE_RISE_M_S * k / hz], grip_close) for k in t * hz])
+        shake = np.repeat(lifted[None], ns, axis=0)
         shake[:, 3] += shake_amp * wave
         shake[:, 2] += elbow_share * shake_amp * wave
-        top = pose([*grasp_xy, lift_z + SHAKE_RISE_M_S * ns / hz], grip_close)
         self.shake_end = self.shake_start + ns
-        parts += [shake, np.repeat(top[None], n(t_listen), axis=0)]
+        parts += [shake, np.repeat(lifted[None], n(t_listen), axis=0)]
         self._prefix = np.concatenate(parts)
         # ------------------------------------------- one suffix per bin
         self._suffix = {}
@@ -994,7 +986,7 @@ class ScriptedExpert:
             opened = low.copy()
             opened[5] = grip_open
             self._suffix[name] = np.concatenate([
-                _min_jerk(top, over, n(t_carry)),
+                _min_jerk(lifted, over, n(t_carry)),
                 _min_jerk(over, low, n(t_lower)),
                 _min_jerk(low, opened, n(t_open)),
                 np.repeat(opened[None], n(t_wait), axis=0),

@@ -147,9 +147,8 @@ class ACTConfig:
 
     @classmethod
     def small(cls, **overrides: Any) -> "ACTConfig":
-        """A CPU-sized ACT for tests and demos: tiny conv backbone at 96x128, dim 128, 4 heads, FFN 512,
-        2 encoder / 3 decoder / 1 VAE-encoder layers (one decoder layer fed zero queries could not
-        express a shake's oscillation within a chunk), latent 16, chunk 50, audio convs (16, 32, 64), 32 image
+        """A CPU-sized ACT for tests and demos: tiny conv backbone at 96x128, dim 128, 4 heads, FFN 256,
+        2 encoder / 1 decoder / 1 VAE-encoder layers, latent 16, chunk 50, audio convs (16, 32, 64), 32 image
         keypoints, lr 3e-4 with 200 warmup steps and cosine decay (the tiny backbone is trained from
         scratch, so it gets the same lr). Pass backbone="resnet18" for the paper's backbone (then consider
         optimizer_lr_backbone=1e-5 with ImageNet weights)."""
@@ -160,9 +159,9 @@ class ACTConfig:
             n_action_steps=50,
             dim_model=128,
             n_heads=4,
-            dim_feedforward=512,
+            dim_feedforward=256,
             n_encoder_layers=2,
-            n_decoder_layers=3,
+            n_decoder_layers=1,
             latent_dim=16,
             n_vae_encoder_layers=1,
             audio_channels=(16, 32, 64),

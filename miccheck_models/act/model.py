@@ -248,10 +248,9 @@ def load_resnet_state_dict(path: str | Path) -> dict[str, Tensor]:
 class AudioEncoder(nn.Module):
     """Log-Mel frame (B, 1, n_mels, T) -> (B, n_audio_tokens, dim_model).
 
-    Stride-2 3x3 convs (GroupNorm, ReLU), then adaptive max pooling to (4 mel bands x n_tokens time
+    Stride-2 3x3 convs (GroupNorm, ReLU), then adaptive average pooling to (4 mel bands x n_tokens time
     segments), so any T works; each token is a linear map of one time segment's (channels x 4 bands)
-    features, which keeps a coarse spectral shape. Max, not average: contact sounds are transients, and
-    two screw clicks in a second of servo noise vanish in an average over the segment.
+    features, which keeps a coarse spectral shape.
     """
 
     freq_bins = 4
@@ -265,7 +264,7 @@ class AudioEncoder(nn.Module):
             layers += [conv, nn.GroupNorm(math.gcd(8, c_out), c_out), nn.ReLU()]
             c_in = c_out
         self.convs = nn.Sequential(*layers)
-        self.pool = nn.AdaptiveMaxPool2d((self.freq_bins, config.n_audio_tokens))
+        self.pool = nn.AdaptiveAvgPool2d((self.freq_bins, config.n_audio_tokens))
         self.proj = nn.Linear(c_in * self.freq_bins, config.dim_model)
 
     def forward(self, mel: Tensor) -> Tensor:
