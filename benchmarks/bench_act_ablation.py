@@ -1,7 +1,10 @@
 """The paper's ablation in simulation: ACT vision+audio vs vision-only on the same 20 sound-sorting
 demonstrations (10 per condition), both evaluated closed-loop. Prints the table and the time taken.
 
-    python benchmarks/bench_act_ablation.py [--steps 3000] [--episodes 10] [--out runs/ablation]
+    python benchmarks/bench_act_ablation.py [--steps 6000] [--episodes 10] [--out runs/ablation]
+
+Defaults are the configuration of the reported table: 1.0 s of audio in 5 tokens (5 x 0.2 s frames),
+evaluated executing whole chunks and re-planning every 10 steps.
 """
 from __future__ import annotations
 
@@ -20,15 +23,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("runs/ablation"))
     ap.add_argument("--demos", type=int, default=20)
-    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--steps", type=int, default=6000)
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per condition")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--audio-window", type=float, default=0.2, help="seconds of audio per observation (paper: 0.2)")
-    ap.add_argument("--audio-tokens", type=int, default=1, help="tokens the audio window is split into")
+    ap.add_argument("--audio-window", type=float, default=1.0, help="seconds of audio per observation (paper: 0.2)")
+    ap.add_argument("--audio-tokens", type=int, default=5, help="tokens the audio window is split into")
     ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
-    ap.add_argument("--n-action-steps", type=int, nargs="+", default=[None],
+    ap.add_argument("--n-action-steps", type=int, nargs="+", default=[50, 10],
                     help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm of the ablation")
     args = ap.parse_args()
