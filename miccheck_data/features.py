@@ -9,7 +9,8 @@ import torch
 import torchaudio
 from torch import nn
 
-__all__ = ["LogMelConfig", "LogMel", "HighFrequencyEmphasis", "MelNormalizer", "Resample", "FeatureFrontend"]
+__all__ = ["LogMelConfig", "LogMel", "HighFrequencyEmphasis", "MelNormalizer", "Resample", "FeatureFrontend",
+           "mono_float"]
 
 
 @dataclass
@@ -140,6 +141,15 @@ class LogMel(nn.Module):
         return 1 + n_samples // self.config.hop_length
 
 
+def mono_float(waveform: torch.Tensor) -> torch.Tensor:
+    """int16 or float (..., channels, samples) -> float32 (..., 1, samples): int16 scaled to [-1, 1),
+    channels averaged (a single pin mic is mono; a stereo file still works)."""
+    x = waveform.to(torch.float32)
+    if waveform.dtype == torch.int16:
+        x = x / 32768.0
+    return x.mean(dim=-2, keepdim=True)
+
+
 class MelNormalizer(nn.Module):
     """Per-Mel-bin standardisation ``(x - mean) / std``, statistics fitted on the training split only.
 
@@ -187,18 +197,9 @@ class FeatureFrontend(nn.Module):
         self.logmel = LogMel(config)
         self.norm = MelNormalizer(config.n_mels)
 
-    @staticmethod
-    def to_float(waveform: torch.Tensor) -> torch.Tensor:
-        if waveform.dtype == torch.int16:
-            return waveform.to(torch.float32) / 32768.0
-        return waveform.to(torch.float32)
-
     def logmel_of(self, waveform: torch.Tensor) -> torch.Tensor:
         """Un-normalised log-Mel (batch, 1, n_mels, frames)."""
-        x = self.to_float(waveform)
-        if x.dim() == 2:
-            x = x[:, None]
-        return self.logmel(x.mean(dim=1, keepdim=True))
+        return self.logmel(mono_float(waveform if waveform.dim() > 2 else waveform[:, None]))
 
     def forward(self, waveform: torch.Tensor) -> torch.Tensor:
         return self.norm(self.logmel_of(waveform))

@@ -35,7 +35,7 @@ import torch
 from torch.utils.data import Dataset as TorchDataset, Subset
 
 from ..errors import DatasetError
-from ..features import LogMel, LogMelConfig
+from ..features import LogMel, LogMelConfig, mono_float
 from ..windowing import WindowSpec
 from ._source import resolve_episodes
 
@@ -170,7 +170,7 @@ class AudioWindows(TorchDataset):
             return items
         pcm = torch.stack([x for x, _ in items])  # (n, channels, samples) int16
         with torch.no_grad():
-            mel = self._logmel(pcm.to(torch.float32).mean(1, keepdim=True) / 32768.0)  # (n, 1, n_mels, frames)
+            mel = self._logmel(mono_float(pcm))  # (n, 1, n_mels, frames)
         return [(m, y) for m, (_, y) in zip(mel, items)]
 
     def _window(self, i: int):

@@ -48,10 +48,6 @@ class InMemoryFrames(TorchDataset):
     def __len__(self) -> int:
         return self._n
 
-    @property
-    def nbytes(self) -> int:
-        return sum(v.numel() * v.element_size() for v in self.tensors.values())
-
     def __getitem__(self, i: int) -> dict:
         return {key: value[i] for key, value in self.tensors.items()}
 

@@ -36,7 +36,7 @@ import torch
 from torch.utils.data import Dataset as TorchDataset
 
 from ..errors import DatasetError
-from ..features import LogMel, LogMelConfig
+from ..features import LogMel, LogMelConfig, mono_float
 from ..windowing import WindowSpec
 from ._source import resolve_episodes
 
@@ -138,7 +138,7 @@ class PolicyFrames(TorchDataset):
         if self.audio_mode == "logmel":
             raw = torch.stack([s.pop("observation.audio_raw") for s in samples])  # (n, channels, samples)
             with torch.no_grad():
-                mel = self._logmel(raw.to(torch.float32).mean(1, keepdim=True) / 32768.0)  # (n, 1, mels, frames)
+                mel = self._logmel(mono_float(raw))  # (n, 1, mels, frames)
             for s, m in zip(samples, mel):
                 s["observation.audio"] = m
         return samples
@@ -184,9 +184,9 @@ class PolicyFrames(TorchDataset):
             for i in picks:
                 e, f = int(self.episode_index[i]), int(self.frame_index[i])
                 pcm = self.episodes[e].audio(self.mic).window_ending_at(int(self._robot[e][0][f]), self.audio_samples)
-                feats.append(torch.from_numpy(pcm.T.astype(np.float32)).mean(0, keepdim=True) / 32768.0)
+                feats.append(torch.from_numpy(np.ascontiguousarray(pcm.T)))
             with torch.no_grad():
-                mel = self._logmel(torch.stack(feats))  # (n, 1, n_mels, frames)
+                mel = self._logmel(mono_float(torch.stack(feats)))  # (n, 1, n_mels, frames)
             per_bin = mel.transpose(-2, -1).reshape(-1, mel.shape[-2]).double()
             out["observation.audio"] = {"mean": per_bin.mean(0).float().numpy(), "std": per_bin.std(0).float().numpy()}
         return out

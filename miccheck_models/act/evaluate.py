@@ -61,12 +61,11 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         "successes": res["successes"], "outcomes": res["outcomes"],
         "seconds": round(time.perf_counter() - t0, 1),
         "mean_step_ms": round(1000 * sum(latency) / max(len(latency), 1), 2),
+        "details": res.get("details", []),  # per episode: outcome, grasped, where the cap ended
     }
     (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str))
     for cond, fr in frames.items():
         if fr:
             frame_strip(fr, out / f"rollout_{cond}.png")
             save_video(fr, out / f"rollout_{cond}.mp4")
-    summary["details"] = res.get("details", [])  # per episode: outcome, grasped, where the cap ended
-    (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from miccheck_data.features import LogMel, LogMelConfig
+from miccheck_data.features import LogMel, LogMelConfig, mono_float
+from miccheck_data.views.policy_frames import joint_velocity
 
 AUDIO_WINDOW_S = 0.2  # paper: 0.2 s audio frames
 
@@ -51,8 +52,7 @@ class ObservationEncoder:
         take = x[-self.n_samples:]
         window[self.n_samples - len(take):] = take
         with torch.no_grad():
-            wav = torch.from_numpy(window.T.astype(np.float32)).mean(0, keepdim=True) / 32768.0
-            return normalize_audio(self.logmel(wav), self.mean, self.std).numpy()
+            return normalize_audio(self.logmel(mono_float(torch.from_numpy(window.T))), self.mean, self.std).numpy()
 
     def reset(self) -> None:
         """Start of an episode: the next state has no predecessor (velocity zero, as in training)."""
@@ -67,7 +67,7 @@ class ObservationEncoder:
         if self.state_velocity:
             previous = state if self._previous_state is None else self._previous_state
             self._previous_state = state.copy()
-            state = np.concatenate([state, (state - previous) * np.float32(self.control_rate_hz)])
+            state = np.concatenate([state, joint_velocity(np.stack([previous, state]), self.control_rate_hz)[1]])
         obs = {"observation.state": state}
         for cam in self.cameras:
             img = images[cam]
