@@ -30,6 +30,7 @@ def main() -> None:
     ap.add_argument("--audio-window", type=float, default=1.0, help="seconds of audio per observation (paper: 0.2)")
     ap.add_argument("--audio-tokens", type=int, default=5, help="tokens the audio window is split into")
     ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
+    ap.add_argument("--oversample-motion", type=float, default=0.0, help="see ACTTrainConfig.oversample_motion")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
     ap.add_argument("--n-action-steps", type=int, nargs="+", default=[50, 10],
                     help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
@@ -47,7 +48,8 @@ def main() -> None:
         tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size, use_audio=use_audio,
                                                  seed=args.seed, audio_window_s=args.audio_window,
                                                  audio_tokens=args.audio_tokens,
-                                                 state_velocity=args.state_velocity))
+                                                 state_velocity=args.state_velocity,
+                                                 oversample_motion=args.oversample_motion))
         t1 = time.perf_counter()
         for k in args.n_action_steps:
             t1 = time.perf_counter()

@@ -121,3 +121,23 @@ def test_state_velocity_matches_between_view_and_runtime(demos, tmp_path):
     assert np.allclose(enc.encode({"front": image}, states[5])["observation.state"][6:], 0.0)
     s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=False)
     assert set(s["success_rate"]) == {"has_screw", "no_screw"}
+
+
+def test_motion_weights_favour_fast_chunks(demos, tmp_path):
+    import torch
+
+    from miccheck_models.act.train import motion_weights
+
+    t = torch.arange(20, dtype=torch.float32)[:, None]
+    ramp = t.expand(20, 2) * 0.1
+    shake = ramp + torch.sin(t * 2.0).expand(20, 2)
+    pad = torch.zeros(2, 20, dtype=torch.bool)
+    stats = {"action": {"mean": torch.zeros(2), "std": torch.ones(2)}}
+    w = motion_weights(torch.stack([ramp, shake]), pad, stats, 2.0)
+    assert w[0] == pytest.approx(1.0, abs=1e-4) and w[1] == pytest.approx(5.0, rel=1e-4)  # 1 + 2 * a/mean(a)
+    r = train_act(demos, tmp_path / "run", ACTTrainConfig(steps=3, batch_size=4, num_workers=0, log_every=1,
+                                                          cache_in_memory=True, oversample_motion=2.0), progress=False)
+    assert r["steps"] == 3
+    with pytest.raises(ValueError, match="oversample_motion"):
+        train_act(demos, tmp_path / "run2", ACTTrainConfig(steps=1, batch_size=4, num_workers=0,
+                                                           cache_in_memory=False, oversample_motion=2.0), progress=False)

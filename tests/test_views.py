@@ -282,3 +282,12 @@ def test_in_memory_frames_hold_the_view_and_shard_one_permutation(tmp_path):
     a = [b["frame_index"] for b in frames.batches(4, generator=torch.Generator().manual_seed(3))]
     b = [b["frame_index"] for b in frames.batches(4, generator=torch.Generator().manual_seed(3))]
     assert all(torch.equal(x, y) for x, y in zip(a, b)) and all(len(x) == 4 for x in a)
+    # Weighted epochs draw only where the weights are non-zero, in proportion to them.
+    w = torch.zeros(len(frames))
+    w[:5], w[5] = 1.0, 3.0
+    drawn = torch.cat([b["frame_index"] * 1000 + b["episode_index"]
+                       for b in frames.batches(4, generator=torch.Generator().manual_seed(1), weights=w)])
+    allowed = {int(frames[i]["frame_index"]) * 1000 + int(frames[i]["episode_index"]) for i in range(6)}
+    assert set(drawn.tolist()) <= allowed and len(drawn) == len(frames) // 4 * 4
+    with pytest.raises(ValueError, match="weights"):
+        next(frames.batches(4, weights=torch.ones(3)))

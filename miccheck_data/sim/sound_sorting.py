@@ -108,6 +108,12 @@ CAP_START_Y = (-0.030, 0.030)
 
 GRAVITY = 9.81
 
+# The expert's shake (wrist flex, with the elbow at 0.45 of the amplitude).
+SHAKE_HZ = 3.0
+SHAKE_CYCLES = 4
+SHAKE_AMPLITUDE_DEG = 12.0
+SHAKE_RISE_M_S = 0.02  # the cap rises at this rate while shaken
+
 #: Labels every episode of this task carries (plus "condition").
 LABELS_BASE = {"task": "sound_sorting", "object": "cap", "interaction": "shake"}
 
@@ -898,8 +904,8 @@ def _min_jerk(q0: np.ndarray, q1: np.ndarray, n: int) -> np.ndarray:
 class ScriptedExpert:
     """The demonstrator: approach, grasp, lift, shake, listen, carry to a bin, release, retract.
 
-    All of its random choices (timing, heights, shake frequency and amplitude,
-    drop point, final pose) are drawn in the constructor in a fixed order, so
+    All of its random choices (timing, heights, drop point, final pose; the
+    shake itself is fixed: ``SHAKE_HZ``, ``SHAKE_CYCLES``, ``SHAKE_AMPLITUDE_DEG``) are drawn in the constructor in a fixed order, so
     they do not depend on the condition; only the bin it heads for does.
 
     Parameters
@@ -938,11 +944,15 @@ class ScriptedExpert:
         pose = lambda xyz, grip: inverse_kinematics(xyz, roll_deg=roll, gripper=grip)  # noqa: E731
         grasp_xy = cap[:2] + rng.normal(0, 0.002, 2)
         grasp_z = CAP_HEIGHT / 2 + u(-0.002, 0.002)
-        hover_z, lift_z = u(0.065, 0.08), u(0.095, 0.11)
+        hover_z, lift_z = u(0.065, 0.08), u(0.095, 0.105)
         idle, t_approach, t_descend = u(0.15, 0.5), u(1.1, 1.5), u(0.6, 0.8)
-        t_close, t_hold, t_lift = u(0.35, 0.5), u(0.15, 0.3), u(0.7, 1.0)
-        shake_hz, shake_cycles = u(2.5, 3.5), int(rng.integers(3, 5))
-        shake_amp, elbow_share = u(10, 14), u(0.3, 0.6)
+        # The lift and the shake are one practised gesture: a policy sees one frame, and it cannot tell the
+        # phase of an oscillation whose start, frequency or length vary between demonstrations; fitting all
+        # of them at once averages the shake flat (too weak to rattle). Their ranges are narrow, the shake's
+        # frequency, cycles and amplitude fixed; the variation is in the positions and the other timings.
+        t_close, t_hold, t_lift = u(0.35, 0.5), u(0.15, 0.3), u(0.8, 0.9)
+        shake_hz, shake_cycles = SHAKE_HZ, SHAKE_CYCLES
+        shake_amp, elbow_share = SHAKE_AMPLITUDE_DEG, 0.45
         t_listen = u(0.25, 0.5)
         drop_jitter = u(-0.012, 0.012, 2)
         drop_hover_z, drop_z = u(0.095, 0.11), u(0.07, 0.085)
@@ -971,11 +981,15 @@ class ScriptedExpert:
         window[:fade_n] = ramp
         window[-fade_n:] = np.minimum(window[-fade_n:], ramp[::-1])
         wave = np.sin(2 * np.pi * shake_hz * t) * window
-        shake = np.repeat(lifted[None], ns, axis=0)
+        # The shake rises slowly: shaking in place returns to the same pose every cycle, and a policy that
+        # sees one frame could not tell the first cycle from the last; the height says how far it is.
+        rise = lambda k: pose([*grasp_xy, lift_z + SHAKE_RISE_M_S * k / hz], grip_close)  # noqa: E731
+        shake = np.stack([rise(k) for k in range(1, ns + 1)])
         shake[:, 3] += shake_amp * wave
         shake[:, 2] += elbow_share * shake_amp * wave
+        top = rise(ns)
         self.shake_end = self.shake_start + ns
-        parts += [shake, np.repeat(lifted[None], n(t_listen), axis=0)]
+        parts += [shake, np.repeat(top[None], n(t_listen), axis=0)]
         self._prefix = np.concatenate(parts)
         # ------------------------------------------- one suffix per bin
         self._suffix = {}
@@ -986,7 +1000,7 @@ class ScriptedExpert:
             opened = low.copy()
             opened[5] = grip_open
             self._suffix[name] = np.concatenate([
-                _min_jerk(lifted, over, n(t_carry)),
+                _min_jerk(top, over, n(t_carry)),
                 _min_jerk(over, low, n(t_lower)),
                 _min_jerk(low, opened, n(t_open)),
                 np.repeat(opened[None], n(t_wait), axis=0),

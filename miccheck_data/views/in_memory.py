@@ -55,10 +55,19 @@ class InMemoryFrames(TorchDataset):
         return {key: value[indices] for key, value in self.tensors.items()}
 
     def batches(self, batch_size: int, *, shuffle: bool = True, generator: torch.Generator | None = None,
-                drop_last: bool = True, rank: int = 0, world_size: int = 1) -> Iterator[dict]:
+                drop_last: bool = True, rank: int = 0, world_size: int = 1,
+                weights: torch.Tensor | None = None) -> Iterator[dict]:
         """One epoch of batches. With ``world_size`` > 1 each rank takes every ``world_size``-th index of
-        the same permutation (the generators must agree across ranks), as DistributedSampler does."""
-        order = torch.randperm(self._n, generator=generator) if shuffle else torch.arange(self._n)
+        the same permutation (the generators must agree across ranks), as DistributedSampler does.
+
+        ``weights`` (len(self),): draw the epoch's len(self) indices with replacement, with these
+        relative probabilities (as WeightedRandomSampler does), instead of a permutation."""
+        if weights is not None:
+            if weights.shape != (self._n,) or not bool(torch.isfinite(weights).all()) or bool((weights < 0).any()):
+                raise ValueError(f"weights must be {self._n} finite non-negative numbers, got shape {tuple(weights.shape)}")
+            order = torch.multinomial(weights.double(), self._n, replacement=True, generator=generator)
+        else:
+            order = torch.randperm(self._n, generator=generator) if shuffle else torch.arange(self._n)
         order = order[rank::world_size]
         stop = len(order) - (len(order) % batch_size if drop_last else 0)
         for start in range(0, stop, batch_size):

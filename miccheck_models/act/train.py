@@ -53,6 +53,10 @@ class ACTTrainConfig:
     # and trained for many epochs; decoding the same frames each epoch would cost more than the model.
     cache_in_memory: bool | None = None
     cache_max_gb: float = 4.0
+    # Draw frames whose action chunk accelerates more, more often: weight 1 + k * a / mean(a), with a the
+    # chunk's mean |second difference| of normalised actions. Brief fast motions (a shake) are a small
+    # share of the frames, and an unweighted L1 fit learns the slow mean motion long before them. 0: off.
+    oversample_motion: float = 0.0
 
 
 def _dist() -> tuple[int, int, int]:
@@ -129,9 +133,14 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         frames = InMemoryFrames(view, num_workers=tc.num_workers, progress=progress and rank == 0)
         # Same seed on every rank: each takes its own stride of one permutation.
         generator = torch.Generator().manual_seed(tc.seed + step)
-        loader = _Epochs(lambda: frames.batches(tc.batch_size, generator=generator, rank=rank, world_size=world))
+        weights = motion_weights(frames.tensors["action"], frames.tensors["action_is_pad"], policy_stats,
+                                 tc.oversample_motion) if tc.oversample_motion else None
+        loader = _Epochs(lambda: frames.batches(tc.batch_size, generator=generator, rank=rank, world_size=world,
+                                                weights=weights))
         sampler = None
     else:
+        if tc.oversample_motion:
+            raise ValueError("ACTTrainConfig.oversample_motion needs the frames cached in memory (cache_in_memory)")
         sampler = torch.utils.data.DistributedSampler(view, num_replicas=world, rank=rank, seed=tc.seed) if world > 1 else None
         loader = DataLoader(view, batch_size=tc.batch_size, shuffle=sampler is None, sampler=sampler,
                             num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
@@ -196,6 +205,16 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     return result
 
 
+def motion_weights(action: torch.Tensor, action_is_pad: torch.Tensor, stats: dict, k: float) -> torch.Tensor:
+    """Sampling weights (N,) for ``oversample_motion``: 1 + k * a / mean(a), with ``a`` the mean absolute
+    second difference over the unpadded steps of each normalised chunk (N, T, D)."""
+    x = (action - stats["action"]["mean"]) / stats["action"]["std"]
+    acc = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).abs().mean(-1)  # (N, T-2)
+    valid = (~action_is_pad[:, 2:]).float()
+    a = (acc * valid).sum(1) / valid.sum(1).clamp(min=1)
+    return 1.0 + k * a / a.mean().clamp(min=1e-12)
+
+
 def lr_factor(step: int, config: ACTConfig, total_steps: int) -> float:
     """Multiplier of the configured learning rates at ``step`` (0-based) of ``total_steps``."""
     if config.lr_schedule == "constant":
@@ -245,12 +264,14 @@ def main(argv=None) -> int:
     ap.add_argument("--audio-window", type=float, default=AUDIO_WINDOW_S)
     ap.add_argument("--audio-tokens", type=int, default=1)
     ap.add_argument("--state-velocity", action="store_true")
+    ap.add_argument("--oversample-motion", type=float, default=0.0)
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args(argv)
     r = train_act(a.dataset, a.out, ACTTrainConfig(steps=a.steps, batch_size=a.batch_size, preset=a.preset,
                                                     use_audio=not a.no_audio, num_workers=a.workers,
                                                     device=a.device, seed=a.seed, audio_window_s=a.audio_window,
-                                                    audio_tokens=a.audio_tokens, state_velocity=a.state_velocity),
+                                                    audio_tokens=a.audio_tokens, state_velocity=a.state_velocity,
+                                                    oversample_motion=a.oversample_motion),
                   resume=a.resume)
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(r))
