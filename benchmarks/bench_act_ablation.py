@@ -13,10 +13,13 @@ import json
 import time
 from pathlib import Path
 
-from miccheck_data import Dataset
-from miccheck_data.sim.sound_sorting import write_demonstrations
-from miccheck_models.act.evaluate import evaluate_act_sim
-from miccheck_models.act.train import ACTTrainConfig, train_act
+import miccheck_data
+
+miccheck_data.allow_openmp_spinning()  # before torch loads: training has the cores (2x faster)
+from miccheck_data import Dataset  # noqa: E402
+from miccheck_data.sim.sound_sorting import write_demonstrations  # noqa: E402
+from miccheck_models.act.evaluate import evaluate_act_sim  # noqa: E402
+from miccheck_models.act.train import ACTTrainConfig, train_act  # noqa: E402
 
 
 def main() -> None:

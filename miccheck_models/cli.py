@@ -32,6 +32,10 @@ def cmd_eval_melcnn(args) -> int:
 
 
 def cmd_train_act(args) -> int:
+    import miccheck_data
+
+    # Training sizes its threads to the cores its loader workers leave (none with the frame cache).
+    miccheck_data.allow_openmp_spinning()
     from .act.train import ACTTrainConfig, train_act
 
     r = train_act(args.dataset, args.out, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size,

@@ -104,6 +104,28 @@ def test_small_forward_backward(use_audio):
         assert any(grads[n].abs().sum() > 0 for n in grads if n.startswith("audio_encoder."))
 
 
+@pytest.mark.parametrize("decoder_input", ["zeros", "queries", "queries+state"])
+def test_decoder_inputs(decoder_input):
+    torch.manual_seed(0)
+    config = ACTConfig.small(decoder_input=decoder_input)
+    model = ACT(config).eval()
+    batch = make_batch(config)
+    with torch.no_grad():
+        actions, _ = model(batch)
+        assert actions.shape == (2, config.chunk_size, config.action_dim)
+        spread = actions.std(dim=1).mean().item()  # the chunk's steps are not all the same action
+    assert np.isfinite(spread) and spread > 0
+    assert ACTConfig.from_dict(config.to_dict()).decoder_input == decoder_input
+    with pytest.raises(ValueError, match="decoder_input"):
+        ACTConfig.small(decoder_input="ones")
+
+
+def test_config_saved_before_decoder_input_loads_as_act():
+    d = ACTConfig.small().to_dict()
+    del d["decoder_input"]
+    assert ACTConfig.from_dict(d).decoder_input == "zeros"
+
+
 def test_small_with_resnet18_backbone_and_two_cameras():
     torch.manual_seed(0)
     config = ACTConfig.small(backbone="resnet18", camera_names=("wrist", "front"), chunk_size=10)

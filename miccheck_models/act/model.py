@@ -409,9 +409,15 @@ class ACT(nn.Module):
 
         memory = self.encoder(tokens, pos)
 
-        # Decoder: zero inputs, learned queries added as position embeddings at every layer.
+        # Decoder: learned queries added as position embeddings at every layer; the stream starts from
+        # zeros (ACT) or from the queries themselves (config.decoder_input).
         queries = self.decoder_pos_embed.weight
-        x = torch.zeros(B, self.config.chunk_size, self.config.dim_model, dtype=memory.dtype, device=memory.device)
+        if self.config.decoder_input == "queries":
+            x = queries.to(memory.dtype)[None].expand(B, -1, -1)
+        elif self.config.decoder_input == "queries+state":
+            x = queries.to(memory.dtype)[None] + memory[:, 1:2]  # token 1 is the state
+        else:
+            x = torch.zeros(B, self.config.chunk_size, self.config.dim_model, dtype=memory.dtype, device=memory.device)
         x = self.decoder(x, memory, query_pos=queries, memory_pos=pos)
         actions = self.action_head(x)
 
