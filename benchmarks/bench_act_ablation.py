@@ -1,10 +1,12 @@
 """The paper's ablation in simulation: ACT vision+audio vs vision-only on the same 20 sound-sorting
 demonstrations (10 per condition), both evaluated closed-loop. Prints the table and the time taken.
 
-    python benchmarks/bench_act_ablation.py [--steps 6000] [--episodes 10] [--out runs/ablation]
+    python benchmarks/bench_act_ablation.py [--steps 12000] [--episodes 10] [--out runs/ablation]
 
 Defaults are the configuration of the reported table: 1.0 s of audio in 5 tokens (5 x 0.2 s frames),
-evaluated executing whole chunks and re-planning every 10 steps.
+evaluated executing whole chunks and re-planning every 10 steps, each on three sets of unseen scenes
+(seeds 1000, 2000, 3000; one set of 10 + 10 episodes swings by +-0.15, so rows pool the three).
+`--eval-only` re-evaluates the runs already in --out.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("runs/ablation"))
     ap.add_argument("--demos", type=int, default=20)
-    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--steps", type=int, default=12000)
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per condition")
     ap.add_argument("--seed", type=int, default=0)
@@ -38,6 +40,9 @@ def main() -> None:
     ap.add_argument("--n-action-steps", type=int, nargs="+", default=[50, 10],
                     help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm of the ablation")
+    ap.add_argument("--eval-seeds", type=int, nargs="+", default=[1000, 2000, 3000],
+                    help="scene sets for the closed-loop evaluation (each: --episodes per condition); rows pool them")
+    ap.add_argument("--eval-only", action="store_true", help="evaluate the runs already in --out, do not train")
     args = ap.parse_args()
     data = args.out / "demos"
     if not Dataset.is_dataset(data):
@@ -47,26 +52,32 @@ def main() -> None:
     for use_audio in arms:
         name = "vision+audio" if use_audio else "vision only"
         run = args.out / ("act_audio" if use_audio else "act_vision")
-        t0 = time.perf_counter()
-        tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size, use_audio=use_audio,
-                                                 seed=args.seed, audio_window_s=args.audio_window,
-                                                 audio_tokens=args.audio_tokens,
-                                                 state_velocity=args.state_velocity,
-                                                 oversample_motion=args.oversample_motion))
-        t1 = time.perf_counter()
+        if args.eval_only:
+            tr = json.loads((run / "train_result.json").read_text())
+        else:
+            tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size,
+                                                     use_audio=use_audio, seed=args.seed,
+                                                     audio_window_s=args.audio_window, audio_tokens=args.audio_tokens,
+                                                     state_velocity=args.state_velocity,
+                                                     oversample_motion=args.oversample_motion))
         for k in args.n_action_steps:
             t1 = time.perf_counter()
-            ev = evaluate_act_sim(run, episodes_per_condition=args.episodes, temporal_ensemble=args.temporal_ensemble,
-                                  n_action_steps=k, out=run / f"eval_k{k or 'chunk'}")
+            evs = [evaluate_act_sim(run, episodes_per_condition=args.episodes, seed=seed,
+                                    temporal_ensemble=args.temporal_ensemble, n_action_steps=k,
+                                    out=run / f"eval_k{k}_seed{seed}", save_frames=seed == args.eval_seeds[0])
+                   for seed in args.eval_seeds]
             t2 = time.perf_counter()
-            missed = sum(not d["grasped"] for d in ev["details"])
-            rows.append({"input": name, "n_action_steps": ev["n_action_steps"], **ev["success_rate"],
-                         "overall": ev["overall_success_rate"], "grasp_misses": missed,
+            pooled = {c: sum(e["success_rate"][c] for e in evs) / len(evs) for c in ("has_screw", "no_screw")}
+            rows.append({"input": name, "n_action_steps": evs[0]["n_action_steps"], **pooled,
+                         "overall": sum(pooled.values()) / 2,
+                         "per_seed": {s: e["success_rate"] for s, e in zip(args.eval_seeds, evs)},
+                         "grasp_misses": sum(not d["grasped"] for e in evs for d in e["details"]),
                          "train_s": round(tr["seconds"]), "eval_s": round(t2 - t1), "final_loss": tr["final_loss"]})
             print(json.dumps(rows[-1]), flush=True)
     print(f"\nsound sorting, small ACT preset, {args.demos} demos, {args.steps} steps, audio window "
           f"{args.audio_window} s in {args.audio_tokens} token(s), state velocity {args.state_velocity}, temporal ensembling {args.temporal_ensemble}, "
-          f"{args.episodes} closed-loop episodes per condition")
+          f"{args.episodes} closed-loop episodes per condition in each of {len(args.eval_seeds)} scene sets "
+          f"({args.eval_seeds}), pooled; missed = episodes that never held the cap")
     print(f"{'input':<14s} {'steps/chunk':>11s} {'has_screw':>9s} {'no_screw':>9s} {'overall':>8s} {'missed':>6s} "
           f"{'train s':>8s} {'eval s':>7s}")
     for r in rows:

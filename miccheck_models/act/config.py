@@ -158,11 +158,12 @@ class ACTConfig:
     def small(cls, **overrides: Any) -> "ACTConfig":
         """A CPU-sized ACT for tests and demos: tiny conv backbone at 96x128, dim 128, 4 heads, FFN 256,
         2 encoder / 1 decoder / 1 VAE-encoder layers, latent 16, chunk 50, audio convs (16, 32, 64), 32 image
-        keypoints, decoder stream starting from the queries plus the encoded state, lr 1e-3 with 200 warmup
-        steps and cosine decay (the tiny backbone is trained from scratch, so it gets the same lr). The
-        last two let a few thousand CPU steps learn motions that change within a chunk (the
-        sound-sorting shake): measured on the shake frames alone, 1500 steps reproduced 3% of the
-        shake's amplitude at lr 3e-4 with zero decoder input, 58% at 1e-3, 86% at 1e-3 with this input. Pass backbone="resnet18" for the paper's backbone (then consider
+        keypoints, decoder stream starting from the queries plus the encoded state, lr 3e-4 with 200 warmup
+        steps and cosine decay (the tiny backbone is trained from scratch, so it gets the same lr).
+        The decoder input helps a few thousand CPU steps learn motion that changes within a chunk (the
+        sound-sorting shake): trained 1500 steps on the shake frames alone, the chunks kept 3% of the
+        shake's amplitude with zero input, 16% with this one (86% at lr 1e-3, but 1e-3 on all frames
+        made grasps fail in closed loop). Pass backbone="resnet18" for the paper's backbone (then consider
         optimizer_lr_backbone=1e-5 with ImageNet weights)."""
         settings: dict[str, Any] = dict(
             image_size=(96, 128),
