@@ -36,6 +36,7 @@ def main() -> None:
     ap.add_argument("--audio-tokens", type=int, default=5, help="tokens the audio window is split into")
     ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
     ap.add_argument("--oversample-motion", type=float, default=0.0, help="see ACTTrainConfig.oversample_motion")
+    ap.add_argument("--image-shift", type=int, default=0, help="see ACTTrainConfig.image_shift_px")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
     ap.add_argument("--n-action-steps", type=int, nargs="+", default=[50, 10],
                     help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
@@ -59,7 +60,8 @@ def main() -> None:
                                                      use_audio=use_audio, seed=args.seed,
                                                      audio_window_s=args.audio_window, audio_tokens=args.audio_tokens,
                                                      state_velocity=args.state_velocity,
-                                                     oversample_motion=args.oversample_motion))
+                                                     oversample_motion=args.oversample_motion,
+                                                     image_shift_px=args.image_shift))
         for k in args.n_action_steps:
             t1 = time.perf_counter()
             evs = [evaluate_act_sim(run, episodes_per_condition=args.episodes, seed=seed,

@@ -45,7 +45,8 @@ def cmd_train_act(args) -> int:
                                                          audio_window_s=args.audio_window,
                                                          audio_tokens=args.audio_tokens,
                                                          state_velocity=args.state_velocity,
-                                                         oversample_motion=args.oversample_motion), resume=args.resume)
+                                                         oversample_motion=args.oversample_motion,
+                                                         image_shift_px=args.image_shift), resume=args.resume)
     print(f"trained {r['steps']} steps in {r['seconds']} s ({r['steps_per_s']} steps/s), final loss {r['final_loss']:.4f}")
     print(f"policy: {args.out}; loss curves: {Path(args.out) / 'loss.png'}")
     return 0
@@ -171,6 +172,8 @@ def register(sub) -> None:
                    help="append joint velocities to the state (one frame of positions cannot tell a shake's direction)")
     a.add_argument("--oversample-motion", type=float, default=0.0, metavar="K",
                    help="draw frames with weight 1 + K * (chunk acceleration / mean): fast, brief motions more often")
+    a.add_argument("--image-shift", type=int, default=0, metavar="PX",
+                   help="augment: shift each training image by up to PX pixels (edges repeated)")
     a.add_argument("--workers", type=int, default=2)
     a.add_argument("--device", default="cpu", help="cpu or cuda (use torchrun -m miccheck_models.act.train for several GPUs)")
     a.add_argument("--seed", type=int, default=0)

@@ -141,3 +141,23 @@ def test_motion_weights_favour_fast_chunks(demos, tmp_path):
     with pytest.raises(ValueError, match="oversample_motion"):
         train_act(demos, tmp_path / "run2", ACTTrainConfig(steps=1, batch_size=4, num_workers=0,
                                                            cache_in_memory=False, oversample_motion=2.0), progress=False)
+
+
+def test_random_shift_moves_each_image_by_whole_pixels_with_edges_repeated(demos, tmp_path):
+    import torch
+
+    from miccheck_models.act.train import random_shift
+
+    x = torch.randint(0, 256, (32, 3, 12, 16), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    y = random_shift(x, 3, generator=torch.Generator().manual_seed(1))
+    assert y.shape == x.shape and y.dtype == torch.uint8
+    found = []
+    for b in range(len(x)):
+        hits = [(dy, dx) for dy in range(-3, 4) for dx in range(-3, 4)
+                if torch.equal(y[b], x[b][:, (torch.arange(12) + dy).clamp(0, 11)][:, :, (torch.arange(16) + dx).clamp(0, 15)])]
+        assert hits, f"image {b} is not a shifted copy"
+        found.append(hits[0])
+    assert len(set(found)) > 5  # each image draws its own shift
+    r = train_act(demos, tmp_path / "run", ACTTrainConfig(steps=2, batch_size=4, num_workers=0, log_every=1,
+                                                          image_shift_px=4), progress=False)
+    assert r["steps"] == 2 and json.loads((tmp_path / "run" / "train_config.json").read_text())["train"]["image_shift_px"] == 4

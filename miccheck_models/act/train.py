@@ -57,6 +57,9 @@ class ACTTrainConfig:
     # chunk's mean |second difference| of normalised actions. Brief fast motions (a shake) are a small
     # share of the frames, and an unweighted L1 fit learns the slow mean motion long before them. 0: off.
     oversample_motion: float = 0.0
+    # Shift each training image by a random whole number of pixels in [-p, p] on both axes, edges repeated
+    # (DrQ's random shift). Twenty demonstrations show the scene from one camera pose only. 0: off.
+    image_shift_px: int = 0
 
 
 def _dist() -> tuple[int, int, int]:
@@ -145,6 +148,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         loader = DataLoader(view, batch_size=tc.batch_size, shuffle=sampler is None, sampler=sampler,
                             num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
                             generator=torch.Generator().manual_seed(tc.seed + step))
+    shift_gen = torch.Generator().manual_seed(tc.seed * 1_000_003 + rank * 7919 + step)
     audio_mean = torch.tensor(feature_config.get("audio_mean", [0.0]))
     audio_std = torch.tensor(feature_config.get("audio_std", [1.0]))
     if rank == 0:
@@ -163,6 +167,9 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
             if step >= tc.steps:
                 break
             batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, torch.Tensor)}
+            if tc.image_shift_px:
+                for key in config.image_keys:
+                    batch[key] = random_shift(batch[key], tc.image_shift_px, generator=shift_gen)
             batch = normalize_batch(batch, policy_stats)
             if tc.use_audio:
                 batch["observation.audio"] = normalize_audio(batch["observation.audio"], audio_mean.to(device), audio_std.to(device))
@@ -215,6 +222,17 @@ def motion_weights(action: torch.Tensor, action_is_pad: torch.Tensor, stats: dic
     return 1.0 + k * a / a.mean().clamp(min=1e-12)
 
 
+def random_shift(images: torch.Tensor, pad: int, *, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Each image of ``images`` (B, C, H, W) moved by its own integer (dy, dx) in [-pad, pad]; pixels
+    shifted in from outside repeat the nearest edge. Same shape and dtype (uint8 stays uint8)."""
+    b, _, h, w = images.shape
+    shift = torch.randint(-pad, pad + 1, (b, 2), generator=generator).to(images.device)
+    rows = (torch.arange(h, device=images.device) + shift[:, :1]).clamp(0, h - 1)  # (B, H)
+    cols = (torch.arange(w, device=images.device) + shift[:, 1:]).clamp(0, w - 1)  # (B, W)
+    idx = torch.arange(b, device=images.device)[:, None, None]
+    return images.permute(0, 2, 3, 1)[idx, rows[:, :, None], cols[:, None, :]].permute(0, 3, 1, 2).contiguous()
+
+
 def lr_factor(step: int, config: ACTConfig, total_steps: int) -> float:
     """Multiplier of the configured learning rates at ``step`` (0-based) of ``total_steps``."""
     if config.lr_schedule == "constant":
@@ -265,13 +283,15 @@ def main(argv=None) -> int:
     ap.add_argument("--audio-tokens", type=int, default=1)
     ap.add_argument("--state-velocity", action="store_true")
     ap.add_argument("--oversample-motion", type=float, default=0.0)
+    ap.add_argument("--image-shift", type=int, default=0, help="random-shift augmentation, pixels")
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args(argv)
     r = train_act(a.dataset, a.out, ACTTrainConfig(steps=a.steps, batch_size=a.batch_size, preset=a.preset,
                                                     use_audio=not a.no_audio, num_workers=a.workers,
                                                     device=a.device, seed=a.seed, audio_window_s=a.audio_window,
                                                     audio_tokens=a.audio_tokens, state_velocity=a.state_velocity,
-                                                    oversample_motion=a.oversample_motion),
+                                                    oversample_motion=a.oversample_motion,
+                                                    image_shift_px=a.image_shift),
                   resume=a.resume)
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(r))
