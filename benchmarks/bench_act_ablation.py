@@ -36,6 +36,8 @@ def main() -> None:
     ap.add_argument("--audio-tokens", type=int, default=5, help="tokens the audio window is split into")
     ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
     ap.add_argument("--oversample-motion", type=float, default=0.0, help="see ACTTrainConfig.oversample_motion")
+    ap.add_argument("--paired-scenes", action="store_true",
+                    help="demonstrate each scene once per condition (write_demonstrations(paired=True))")
     ap.add_argument("--image-shift", type=int, default=0, help="see ACTTrainConfig.image_shift_px")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
     ap.add_argument("--n-action-steps", type=int, nargs="+", default=[50, 10],
@@ -47,7 +49,7 @@ def main() -> None:
     args = ap.parse_args()
     data = args.out / "demos"
     if not Dataset.is_dataset(data):
-        write_demonstrations(data, episodes=args.demos, seed=args.seed)
+        write_demonstrations(data, episodes=args.demos, seed=args.seed, paired=args.paired_scenes)
     rows = []
     arms = {"audio": [True], "vision": [False], None: [True, False]}[args.only]
     for use_audio in arms:

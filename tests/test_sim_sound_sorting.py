@@ -224,3 +224,19 @@ def test_write_demonstrations_round_trip(tmp_path):
         for kind in ("grasp", "release", "shake_start", "shake_end"):
             assert kinds.count(kind) == 1, kind
         assert (kinds.count("rattle_impact") > 0) == (info["condition"] == "has_screw")
+
+
+def test_paired_demonstrations_differ_only_after_listening(tmp_path):
+    md = pytest.importorskip("miccheck_data")
+    summary = ss.write_demonstrations(tmp_path / "ds", episodes=4, seed=0, paired=True, log_impacts=False)
+    assert [e["condition"] for e in summary["episodes"]] == ["has_screw", "no_screw"] * 2
+    assert summary["success_rate"] == 1.0
+    ds = md.Dataset.open(tmp_path / "ds")
+    eps = [ds.reader(i) for i in range(4)]
+    for a, b in (eps[0:2], eps[2:4]):
+        k = int(a.robot.index_at(a.events("decision")[0].time_ns))  # control step of the decision
+        assert np.array_equal(a.robot.action(0, k), b.robot.action(0, k))  # same scene, same gesture
+        assert np.array_equal(a.camera("front").frame(0), b.camera("front").frame(0))
+        assert not np.array_equal(a.robot.action(k, k + 50), b.robot.action(k, k + 50))  # then other bins
+        assert not np.array_equal(a.audio("pin_mic").read(), b.audio("pin_mic").read())
+    assert not np.array_equal(eps[0].robot.action(0, 10), eps[2].robot.action(0, 10))  # pairs differ

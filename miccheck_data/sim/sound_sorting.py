@@ -1104,11 +1104,15 @@ def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: 
                          image_size: tuple[int, int] = (96, 128), camera_fps: float = 30.0,
                          control_rate_hz: float = 50.0, audio_rate: int = 48000, audio_block: int = 1024,
                          name: str = "sound-sorting", camera: str = "front", mic: str = "pin_mic",
-                         log_impacts: bool = True) -> dict:
+                         log_impacts: bool = True, paired: bool = False) -> dict:
     """Record ``episodes`` expert demonstrations into a MicCheck dataset (created or appended to).
 
     Episode i has a screw when i is even (half each, as in the paper: 20 demos,
-    10 per condition) and its own scene from seed ``(seed, i)``. Streams, each at
+    10 per condition) and its own scene from seed ``(seed, i)``. With ``paired``
+    episodes 2j and 2j+1 share scene ``(seed, j)`` and the expert's variation:
+    each scene is demonstrated once with and once without the screw, so nothing
+    but the sound (and what the expert does after listening) tells the two apart,
+    and a policy cannot learn the bin from what a scene looks like. Streams, each at
     its own rate on the simulated monotonic clock:
 
     * ``audio/<mic>``: int16 mono at ``audio_rate`` Hz, in capture blocks of
@@ -1132,11 +1136,12 @@ def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: 
     for i in range(int(episodes)):
         has_screw = i % 2 == 0
         condition = "has_screw" if has_screw else "no_screw"
-        sim = SoundSortingSim((seed, i), has_screw, image_size=image_size,
+        scene = i // 2 if paired else i
+        sim = SoundSortingSim((seed, scene), has_screw, image_size=image_size,
                               control_rate_hz=control_rate_hz, audio_rate=audio_rate)
         obs = sim.reset()
         # The expert's own stream: the same variation whichever the condition.
-        expert = ScriptedExpert(sim, np.random.default_rng([seed, i, 1]))
+        expert = ScriptedExpert(sim, np.random.default_rng([seed, scene, 1]))
         labels = {**LABELS_BASE, "condition": condition}
         with ds.new_episode(task="sound_sorting", labels=labels, control_rate_hz=control_rate_hz,
                             robot_type="so101_sim",
