@@ -4,9 +4,11 @@ demonstrations (10 per condition), both evaluated closed-loop. Prints the table 
     python benchmarks/bench_act_ablation.py [--steps 12000] [--episodes 10] [--out runs/ablation]
 
 Defaults are the configuration of the reported table: 1.0 s of audio in 5 tokens (5 x 0.2 s frames),
-evaluated executing whole chunks and re-planning every 10 steps, each on three sets of unseen scenes
-(seeds 1000, 2000, 3000; one set of 10 + 10 episodes swings by +-0.15, so rows pool the three).
-`--eval-only` re-evaluates the runs already in --out.
+frames drawn by chunk acceleration (oversample_motion 3: without it the policy never learned the shake),
+evaluated executing 40 of each chunk's 50 actions (chosen on scene sets 4000 and 5000, which the rows
+do not use) and whole chunks, each on three sets of unseen scenes (seeds 1000, 2000, 3000; one set of
+10 + 10 episodes swings by +-0.15, so rows pool the three). `--eval-only` re-evaluates the runs already
+in --out.
 """
 from __future__ import annotations
 
@@ -35,12 +37,12 @@ def main() -> None:
     ap.add_argument("--audio-window", type=float, default=1.0, help="seconds of audio per observation (paper: 0.2)")
     ap.add_argument("--audio-tokens", type=int, default=5, help="tokens the audio window is split into")
     ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
-    ap.add_argument("--oversample-motion", type=float, default=0.0, help="see ACTTrainConfig.oversample_motion")
+    ap.add_argument("--oversample-motion", type=float, default=3.0, help="see ACTTrainConfig.oversample_motion")
     ap.add_argument("--paired-scenes", action="store_true",
                     help="demonstrate each scene once per condition (write_demonstrations(paired=True))")
     ap.add_argument("--image-shift", type=int, default=0, help="see ACTTrainConfig.image_shift_px")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
-    ap.add_argument("--n-action-steps", type=int, nargs="+", default=[50, 10],
+    ap.add_argument("--n-action-steps", type=int, nargs="+", default=[40, 50],
                     help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm of the ablation")
     ap.add_argument("--eval-seeds", type=int, nargs="+", default=[1000, 2000, 3000],
