@@ -19,6 +19,8 @@ def allow_openmp_spinning() -> bool:
     cache (no loader workers) ran at 5.3 steps/s passive against 10.7 with libgomp's default, on 2 cores.
     The policy is read once, when torch loads, so this works only before ``import torch``; it does
     nothing if the user chose a policy. Returns whether the default is now in effect.
+    Only for a process that owns the cores: with a second busy process beside it (an evaluation run
+    alongside), the spinning threads dropped the same training to 1.0 step/s.
     """
     import sys
 
