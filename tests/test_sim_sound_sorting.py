@@ -168,6 +168,8 @@ def test_always_right_policy_succeeds_only_without_screw():
     res = ss.evaluate_policy(policy, reset_fn=reset, episodes_per_condition=3)
     assert res["success_rate"] == {"has_screw": 0.0, "no_screw": 1.0}
     assert res["outcomes"]["has_screw"] == ["right"] * 3
+    impacts = {c: [d["impacts"] for d in res["details"] if d["condition"] == c] for c in ("has_screw", "no_screw")}
+    assert min(impacts["has_screw"]) > 0 and impacts["no_screw"] == [0, 0, 0]  # the rattle, per episode
 
 
 def test_listening_expert_sorts_from_audio_alone():

@@ -1227,7 +1227,8 @@ def evaluate_policy(policy_fn: Callable[[dict], np.ndarray], *, episodes_per_con
     Returns {``success_rate``: {condition: rate}, ``overall_success_rate``,
     ``successes``: {condition: count}, ``episodes``: {condition: count},
     ``outcomes``: {condition: [outcome or None, ...]}, ``steps``: {condition:
-    [steps, ...]}, ``details``: list of per-episode dicts, ``frames``:
+    [steps, ...]}, ``details``: list of per-episode dicts (outcome, success, steps, grasped, impacts:
+    screw impacts heard, cap_state, cap_xyz), ``frames``:
     {condition: [images of episode 0]} when ``record_frames``}.
     """
     max_steps = int(max_steps or round(15.0 * control_rate_hz))
@@ -1269,6 +1270,7 @@ def evaluate_policy(policy_fn: Callable[[dict], np.ndarray], *, episodes_per_con
             steps.append(sim.k)
             result["details"].append({"condition": cond, "episode": i, "outcome": sim.outcome(),
                                       "success": ok, "steps": sim.k, "grasped": sim.grasp_count > 0,
+                                      "impacts": int(sim.n_impacts),
                                       "cap_state": sim.cap_state,
                                       "cap_xyz": [round(float(v), 4) for v in sim.cap]})
             if frames is not None:
