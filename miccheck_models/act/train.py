@@ -215,8 +215,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
 def motion_weights(action: torch.Tensor, action_is_pad: torch.Tensor, stats: dict, k: float) -> torch.Tensor:
     """Sampling weights (N,) for ``oversample_motion``: 1 + k * a / mean(a), with ``a`` the mean absolute
     second difference over the unpadded steps of each normalised chunk (N, T, D)."""
-    mean, std = (torch.as_tensor(np.asarray(stats["action"][k]), dtype=action.dtype) for k in ("mean", "std"))
-    x = (action - mean) / std
+    x = normalize_batch({"action": action}, stats)["action"]  # the space the model is trained in
     acc = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).abs().mean(-1)  # (N, T-2)
     valid = (~action_is_pad[:, 2:]).float()
     a = (acc * valid).sum(1) / valid.sum(1).clamp(min=1)
