@@ -23,7 +23,11 @@ in integer arithmetic, so no float error accumulates over long recordings.
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
+
+from .errors import MicCheckError
 
 SCHEMA_NAME = "miccheck.episode"
 SCHEMA_MAJOR = 1
@@ -71,6 +75,37 @@ ROOT_ATTRS = {
 
 CAMERA_ENCODINGS = ("jpeg", "raw")
 
+# Names that become file names (episode ids) or HDF5 group names (streams). Every id or name that
+# comes from outside (an export, a Hub repo, a manifest, a label, a user) is checked here before use:
+# one path component, no separators, no NUL, no leading dot (so never "." or ".."), printable ASCII.
+EPISODE_ID_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
+STREAM_NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
+
+
+def is_episode_id(value) -> bool:
+    """True when ``value`` is a str that is safe as an episode id (and so as a file name stem)."""
+    return isinstance(value, str) and EPISODE_ID_PATTERN.fullmatch(value) is not None
+
+
+def is_stream_name(value) -> bool:
+    """True when ``value`` is a str that is safe as an audio/camera stream name (an HDF5 group name)."""
+    return isinstance(value, str) and STREAM_NAME_PATTERN.fullmatch(value) is not None
+
+
+def check_episode_id(value, *, path=None, field: str = "episode_id") -> str:
+    """Return ``value`` if it is a safe episode id, else raise MicCheckError naming ``path`` and ``field``."""
+    if not is_episode_id(value):
+        raise MicCheckError(path, field, f"{value!r} is not a valid episode id "
+                                         f"(1-128 of A-Z a-z 0-9 _ . -, not starting with '.' or '-')")
+    return value
+
+
+def check_stream_name(value, *, path=None, field: str = "stream") -> str:
+    """Return ``value`` if it is a safe stream name, else raise MicCheckError naming ``path`` and ``field``."""
+    if not is_stream_name(value):
+        raise MicCheckError(path, field, f"{value!r} is not a valid stream name "
+                                         f"(1-64 of A-Z a-z 0-9 _ -, not starting with '-')")
+    return value
 
 
 def parse_version(text: str) -> tuple[int, int]:
