@@ -13,7 +13,8 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from .errors import MicCheckError
+from .cli_errors import ArgumentParser, command_name, report_failure
+from .errors import EpisodeFormatError, MicCheckError
 
 
 def _print_json(obj) -> None:
@@ -62,6 +63,8 @@ def cmd_info(args) -> int:
 def cmd_validate(args) -> int:
     from .validate import validate_path
 
+    if not Path(args.path).exists():  # nothing to give a verdict on: a failure (2), not "problems found" (1)
+        raise MicCheckError(args.path, None, "no such file or folder")
     problems = validate_path(args.path, decode_frames=not args.quick)
     if args.json:
         _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems]})
@@ -76,6 +79,8 @@ def cmd_validate(args) -> int:
 def cmd_recover(args) -> int:
     from .recover import recover_path
 
+    if not Path(args.path).exists():
+        raise MicCheckError(args.path, None, "no such file or folder")
     reports = recover_path(args.path)
     if not reports:
         print(f"{args.path}: no .partial files to recover")
@@ -88,13 +93,18 @@ def cmd_migrate(args) -> int:
     from .migrations import migrate_file
 
     for p in args.paths:
-        steps = migrate_file(p)
+        if not Path(p).is_file():
+            raise MicCheckError(p, None, "no such file" if not Path(p).exists() else "not an episode file (a folder)")
+        try:
+            steps = migrate_file(p)
+        except (OSError, RuntimeError) as exc:  # h5py cannot open or read it
+            raise EpisodeFormatError(p, None, f"not a readable HDF5 episode file ({str(exc).splitlines()[0][:200]})") from None
         print(f"{p}: " + (", ".join(steps) if steps else "already current"))
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="miccheck", description="Acoustic contact sensing for robot learning.")
+    parser = ArgumentParser(prog="miccheck", description="Acoustic contact sensing for robot learning.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -129,16 +139,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Exit 0 done, 1 ``validate`` found problems (or ``record``: an episode ended with
+    an error, its data saved), 2 any failure (one ``miccheck: error:`` line on stderr), 130 interrupted."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except MicCheckError as exc:
-        print(f"miccheck: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("miccheck: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # every failure, MicCheckError first, becomes one line and exit 2
+        return report_failure(exc, command_name(args))
 
 
 if __name__ == "__main__":

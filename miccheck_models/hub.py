@@ -30,19 +30,14 @@ EXCLUDE = ("checkpoint.pt", "*.mp4", "README.md")
 
 def run_kind(folder: str | Path) -> str:
     """``"melcnn"`` or ``"act"`` for a run (or pulled) folder; ``MicCheckError`` for anything else."""
+    from .run_folder import kind_of, read_json
+
     folder = Path(folder)
     cfg = folder / "config.json"
     if not cfg.is_file():
         raise MicCheckError(folder, "config.json", "not a MicCheck model folder (no config.json)")
-    try:
-        d = json.loads(cfg.read_text())
-    except json.JSONDecodeError as exc:
-        raise MicCheckError(cfg, None, f"not valid JSON ({exc})") from None
-    if d.get("model") == "miccheck-melcnn":
-        kind = MELCNN
-    elif str(d.get("format", "")).startswith("miccheck-act-policy/"):
-        kind = ACT
-    else:
+    kind = kind_of(read_json(cfg))
+    if kind is None:
         raise MicCheckError(cfg, "model", "neither a Mel-CNN nor an ACT run")
     needed = ["model.safetensors"] + (["stats.safetensors"] if kind == ACT else [])
     for name in needed:
@@ -151,13 +146,19 @@ def push_model(run: str | Path, repo_id: str, *, private: bool = False, revision
 
     Re-running uploads only what changed (``upload_folder`` skips files the Hub already has)."""
     from huggingface_hub import HfApi
-    from huggingface_hub.errors import HfHubHTTPError
 
-    from miccheck_data.hub.publish import hub_error, resolve_token
+    from miccheck_data.hub.network import hub_error, is_network_error
+    from miccheck_data.hub.publish import resolve_token
 
+    from miccheck_data.hub._common import looks_like_repo_id
+
+    if not looks_like_repo_id(repo_id):
+        raise MicCheckError(repo_id, None, "not a Hub repo id of the form owner/name")
     run = Path(run)
     kind = run_kind(run)
-    api = HfApi(token=resolve_token(token), endpoint=endpoint)
+    load_model(run)  # a damaged run is refused before anything is uploaded
+    token = resolve_token(token)
+    api = HfApi(token=token, endpoint=endpoint)
     files = _files(run)
     with tempfile.TemporaryDirectory(prefix="miccheck-push-") as tmp:
         stage = Path(tmp)
@@ -174,8 +175,10 @@ def push_model(run: str | Path, repo_id: str, *, private: bool = False, revision
             step = "upload"
             info = api.upload_folder(folder_path=stage, repo_id=repo_id, repo_type="model", revision=revision,
                                      commit_message=commit_message or f"MicCheck {kind} run {run.name}")
-        except HfHubHTTPError as exc:
-            raise hub_error(repo_id, step, exc) from None
+        except Exception as exc:
+            if not is_network_error(exc):
+                raise
+            raise hub_error(repo_id, step, exc, endpoint=endpoint, token=token) from None
     return {"repo_id": repo_id, "kind": kind, "commit": info.oid, "url": str(url), "files": files + ["README.md"]}
 
 
@@ -183,18 +186,28 @@ def pull_model(repo_id: str, *, revision: str | None = None, local_dir: str | Pa
                token: str | None = None, endpoint: str | None = None) -> Path:
     """Download a pushed run; returns the folder (``MelCNN.from_pretrained`` / ``ACTPolicy.load`` read it)."""
     from huggingface_hub import snapshot_download
-    from huggingface_hub.errors import HfHubHTTPError, RepositoryNotFoundError, RevisionNotFoundError
+    from huggingface_hub.errors import RepositoryNotFoundError, RevisionNotFoundError
 
+    from miccheck_data.hub._common import looks_like_repo_id
+    from miccheck_data.hub.network import hub_error, is_network_error
+
+    if not looks_like_repo_id(repo_id):
+        raise MicCheckError(repo_id, None, "not a Hub repo id of the form owner/name")
+    made = local_dir is None or not Path(local_dir).exists()
     target = Path(local_dir) if local_dir else Path(tempfile.mkdtemp(prefix="miccheck-model-"))
     try:
         snapshot_download(repo_id=repo_id, repo_type="model", revision=revision, token=token, endpoint=endpoint,
                           local_dir=target)
-    except RevisionNotFoundError:
-        raise MicCheckError(repo_id, "revision", f"no revision {revision!r}") from None
-    except RepositoryNotFoundError:
-        raise MicCheckError(repo_id, None, "no such model repo on the Hub (or no access to it)") from None
-    except HfHubHTTPError as exc:
-        raise MicCheckError(repo_id, None, f"download failed ({exc})") from None
+    except Exception as exc:
+        if made:  # a failed download leaves no folder behind that it created
+            shutil.rmtree(target, ignore_errors=True)
+        if isinstance(exc, RevisionNotFoundError):
+            raise MicCheckError(repo_id, "revision", f"no revision {revision!r}") from None
+        if isinstance(exc, RepositoryNotFoundError):
+            raise MicCheckError(repo_id, None, "no such model repo on the Hub (or no access to it)") from None
+        if is_network_error(exc):
+            raise hub_error(repo_id, "download", exc, endpoint=endpoint, token=token) from None
+        raise
     run_kind(target)  # a clear error when the repo is not a MicCheck model
     return target
 

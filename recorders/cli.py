@@ -84,7 +84,7 @@ def register(sub) -> None:
 
 
 def _unavailable(name: str, reason: str) -> int:
-    print(f"miccheck {name}: unavailable: {reason}", file=sys.stderr)
+    print(f"miccheck: error: {name}: unavailable: {reason}", file=sys.stderr)
     return 2
 
 
@@ -194,7 +194,7 @@ def cmd_record(args) -> int:
     from .session import BusDeadError, RecorderError
 
     def err(msg: str, code: int = 2) -> int:
-        print(f"miccheck record: error: {msg}", file=sys.stderr)
+        print(f"miccheck: error: record: {msg}", file=sys.stderr)
         return code
 
     try:

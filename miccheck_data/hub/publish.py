@@ -26,6 +26,7 @@ from pathlib import Path
 from ..errors import MicCheckError
 from ._common import CARD_NAME, DATA_DIR, MARKER_NAME, schema_tag
 from .export import DEFAULT_SHARD_MB, export_hf
+from .network import hub_error, is_network_error
 
 __all__ = ["publish_dataset", "resolve_token", "hub_error"]
 
@@ -42,10 +43,6 @@ def resolve_token(token: str | None = None) -> str:
     return found
 
 
-def hub_error(repo_id: str, what: str, exc: Exception) -> MicCheckError:
-    status = getattr(getattr(exc, "response", None), "status_code", None)
-    hint = {401: " (is the token valid?)", 403: " (does the token have write access?)"}.get(status, "")
-    return MicCheckError(repo_id, what, f"Hub request failed: {str(exc).splitlines()[0]}{hint}")
 
 
 def _remote_text(api, repo_id: str, path: str, revision: str | None, repo_type: str) -> str | None:
@@ -67,8 +64,11 @@ def publish_dataset(dataset, repo_id: str, *, private: bool = False, revision: s
     """Export ``dataset`` and upload it to the Hub dataset repo ``repo_id``; returns what was published:
     ``repo_id``, ``revision``, ``commit`` (the head after the upload), ``tag``, ``files``, ``url``."""
     from huggingface_hub import HfApi
-    from huggingface_hub.errors import HfHubHTTPError
 
+    from ._common import looks_like_repo_id
+
+    if not looks_like_repo_id(repo_id):
+        raise MicCheckError(repo_id, None, "not a Hub repo id of the form owner/name")
     token = resolve_token(token)
     api = HfApi(token=token, endpoint=endpoint)
     rtype = "dataset"
@@ -105,8 +105,10 @@ def publish_dataset(dataset, repo_id: str, *, private: bool = False, revision: s
                     api.delete_tag(repo_id, tag=tag, repo_type=rtype)
                 api.create_tag(repo_id, tag=tag, revision=head, repo_type=rtype,
                                tag_message=f"MicCheck episode schema {meta['schema_version']}")
-        except HfHubHTTPError as exc:
-            raise hub_error(repo_id, step, exc) from None
+        except Exception as exc:
+            if not is_network_error(exc):
+                raise
+            raise hub_error(repo_id, step, exc, endpoint=endpoint, token=token) from None
         files = sorted(f["path"] for c in meta["configs"].values() for f in c["files"]) + [CARD_NAME, MARKER_NAME]
     return {"repo_id": repo_id, "revision": revision or "main", "commit": head, "tag": tag, "files": files,
             "url": str(url), "episodes": meta["episodes"]}

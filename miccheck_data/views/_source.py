@@ -15,8 +15,13 @@ def resolve_episodes(source, where: dict | None = None, split: str | None = None
 
     if is_hub_source(source):
         return hub_episodes(source, where, split)
-    if isinstance(source, (str, Path)) and Path(source).is_dir():
-        source = Dataset.open(source)
+    if isinstance(source, (str, Path)):
+        if Path(source).is_dir():
+            source = Dataset.open(source)
+        elif Path(source).exists():
+            source = [source]  # one episode file
+        else:
+            raise DatasetError(source, None, "no such dataset folder or episode file")
     if isinstance(source, Dataset):
         readers = source.filter(split=split, **where)
     else:

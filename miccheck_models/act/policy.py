@@ -24,7 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 from torch import Tensor
 
 from .config import ACTConfig
@@ -204,20 +204,25 @@ class ACTPolicy:
 
     @classmethod
     def load(cls, folder: str | Path, device: str | torch.device = "cpu") -> "ACTPolicy":
+        """The policy saved in a run folder; ``MicCheckError`` for a missing, damaged or other kind of run."""
+        from ..run_folder import ACT as ACT_RUN, built, load_tensors, loaded, read_config
+
         folder = Path(folder)
-        for name in ("config.json", "model.safetensors", "stats.safetensors"):
-            if not (folder / name).is_file():
-                raise FileNotFoundError(f"{folder / name}: missing (not an ACTPolicy folder?)")
-        saved = json.loads((folder / "config.json").read_text())
+        saved = read_config(folder, ACT_RUN)
         if saved.get("format") != FORMAT:
-            raise ValueError(f"{folder / 'config.json'}: format {saved.get('format')!r}, expected {FORMAT!r}")
-        config = ACTConfig.from_dict(saved["act"])
+            from miccheck_data.errors import MicCheckError
+
+            raise MicCheckError(folder / "config.json", "format", f"{saved.get('format')!r}, expected {FORMAT!r}")
+        config = built(folder / "config.json", "ACT policy", lambda: ACTConfig.from_dict(saved["act"]))
         # The saved weights already contain the backbone: do not read the ImageNet file again.
-        model = ACT(dataclasses.replace(config, pretrained_backbone_path=None))
-        model.load_state_dict(load_file(str(folder / "model.safetensors")))
-        flat = load_file(str(folder / "stats.safetensors"))
+        model = built(folder / "config.json", "ACT policy",
+                      lambda: ACT(dataclasses.replace(config, pretrained_backbone_path=None)))
+        weights = load_tensors(folder / "model.safetensors")
+        flat = load_tensors(folder / "stats.safetensors")
+        loaded(folder / "model.safetensors", lambda: model.load_state_dict(weights))
         stats: dict[str, dict[str, np.ndarray]] = {}
         for key, value in flat.items():
-            feature, name = key.rsplit(".", 1)
+            feature, _, name = key.rpartition(".")
             stats.setdefault(feature, {})[name] = value.numpy()
-        return cls(model, config, stats, saved.get("feature_config", {}), device)
+        return built(folder / "stats.safetensors", "ACT policy",
+                     lambda: cls(model, config, stats, saved.get("feature_config", {}), device))

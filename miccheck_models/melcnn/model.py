@@ -71,16 +71,13 @@ class MelCNN(nn.Module):
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, map_location: str = "cpu") -> "MelCNN":
-        from safetensors.torch import load_file
+        """The model saved in a run folder; ``MicCheckError`` for a missing, damaged or other kind of run."""
+        from ..run_folder import MELCNN, built, load_tensors, loaded, read_config
 
         folder = Path(folder)
-        cfg_path = folder / "config.json"
-        if not cfg_path.exists():
-            from miccheck_data.errors import MicCheckError
-
-            raise MicCheckError(folder, "config.json", "not a Mel-CNN run folder (no config.json)")
-        d = json.loads(cfg_path.read_text())
+        d = dict(read_config(folder, MELCNN))
         d.pop("model", None)
-        model = cls(MelCNNConfig.from_dict(d))
-        model.load_state_dict(load_file(str(folder / "model.safetensors"), device=map_location))
+        model = built(folder / "config.json", "Mel-CNN", lambda: cls(MelCNNConfig.from_dict(d)))
+        state = load_tensors(folder / "model.safetensors", device=map_location)
+        loaded(folder / "model.safetensors", lambda: model.load_state_dict(state))
         return model.eval()

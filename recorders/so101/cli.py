@@ -5,7 +5,8 @@
     calibrate PORT --out FILE [--seconds S] [--sim]
 
 to an existing argparse parser; ``args.func(args)`` runs it and returns the
-process exit code (0 ok, 1 bus or calibration failure, 2 usage error).
+process exit code (0 ok, 2 a usage error or a bus or calibration failure, with one
+``miccheck: error: calibrate: ...`` line on stderr).
 """
 
 from __future__ import annotations
@@ -36,10 +37,10 @@ def add_calibrate_command(subparsers) -> argparse.ArgumentParser:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     if args.seconds <= 0:
-        print("calibrate: error: --seconds must be > 0", file=sys.stderr)
+        print("miccheck: error: calibrate: --seconds must be > 0", file=sys.stderr)
         return 2
     if not args.sim and not args.port:
-        print("calibrate: error: PORT is required unless --sim is given", file=sys.stderr)
+        print("miccheck: error: calibrate: PORT is required unless --sim is given", file=sys.stderr)
         return 2
     sim = None
     try:
@@ -53,8 +54,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
             calibrate(bus, args.out, seconds=args.seconds, interactive=False if args.sim else None)
         return 0
     except (BusError, CalibrationError) as exc:
-        print(f"calibrate: error: {exc}", file=sys.stderr)
-        return 1
+        print(f"miccheck: error: calibrate: {exc}", file=sys.stderr)
+        return 2
     finally:
         if sim is not None:
             sim.stop()

@@ -255,7 +255,7 @@ def test_cli_errors(tmp_path, capsys):
     assert args.func(args) == 2
     assert "PORT is required" in capsys.readouterr().err
     args = parser.parse_args(["calibrate", "/dev/no-such-tty", "--out", str(tmp_path / "a.json"), "--seconds", "0.1"])
-    assert args.func(args) == 1
+    assert args.func(args) == 2
     assert "/dev/no-such-tty" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         parser.parse_args(["calibrate", "x"])  # --out is required
