@@ -79,8 +79,11 @@ def cmd_validate(args) -> int:
 def cmd_recover(args) -> int:
     from .recover import recover_path
 
-    if not Path(args.path).exists():
+    path = Path(args.path)
+    if not path.exists():
         raise MicCheckError(args.path, None, "no such file or folder")
+    if path.is_dir() and not (path / "manifest.json").exists():
+        raise MicCheckError(args.path, "manifest.json", "not a MicCheck dataset (no manifest.json)")
     reports = recover_path(args.path)
     if not reports:
         print(f"{args.path}: no .partial files to recover")

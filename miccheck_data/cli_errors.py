@@ -21,6 +21,13 @@ from .errors import MicCheckError
 __all__ = ["ArgumentParser", "command_name", "describe_failure", "report_failure", "EXIT_ERROR", "DEBUG_ENV"]
 
 EXIT_ERROR = 2
+# What to install when an import fails: the optional extra, or the distribution of a core dependency.
+INSTALL_HINTS = {
+    "sounddevice": "pip install 'miccheck[record]'; it also needs the libportaudio2 system library",
+    "scservo_sdk": "pip install feetech-servo-sdk",
+    "serial": "pip install pyserial",
+    "cv2": "pip install opencv-python-headless",
+}
 DEBUG_ENV = "MICCHECK_DEBUG"
 
 
@@ -59,6 +66,9 @@ def describe_failure(exc: BaseException, command: str) -> tuple[str, bool]:
     """``(message, anticipated)``: the text after ``miccheck: error: `` and whether it is a known failure."""
     if isinstance(exc, MicCheckError):
         return str(exc), True
+    if isinstance(exc, ModuleNotFoundError) and exc.name:
+        top = exc.name.split(".")[0]
+        return f"{command}: {top} is not installed ({INSTALL_HINTS.get(top, f'pip install {top}')})", True
     if isinstance(exc, OSError):
         if exc.errno == errno.ENOSPC:
             where = exc.filename or command

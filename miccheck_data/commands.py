@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .cli_types import positive
+
 
 def cmd_synth_materials(args) -> int:
     from .sim.materials_dataset import write_materials_dataset
@@ -39,15 +41,15 @@ def register(sub) -> None:
     m = ss.add_parser("materials", help="the simulated material benchmark (9 objects + blank, 4 interactions)")
     m.add_argument("out", type=Path)
     m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--takes-per-class", type=int, default=40, help="takes per class, spread over the 4 interactions")
-    m.add_argument("--seconds", type=float, default=4.0, help="length of each take")
+    m.add_argument("--takes-per-class", type=positive(int), default=40, help="takes per class, spread over the 4 interactions")
+    m.add_argument("--seconds", type=positive(float), default=4.0, help="length of each take")
     m.set_defaults(func=cmd_synth_materials)
     s = ss.add_parser("sound-sorting", help="scripted demonstrations of the sound-sorting task")
     s.add_argument("out", type=Path)
-    s.add_argument("--episodes", type=int, default=20)
+    s.add_argument("--episodes", type=positive(int), default=20)
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--height", type=int, default=96)
-    s.add_argument("--width", type=int, default=128)
+    s.add_argument("--height", type=positive(int), default=96)
+    s.add_argument("--width", type=positive(int), default=128)
     s.set_defaults(func=cmd_synth_sound_sorting)
 
     p = sub.add_parser("import-wav", help="import a folder of audio files as episodes")
@@ -110,7 +112,7 @@ def _register_hub(sub) -> None:
     h.add_argument("dataset", type=Path)
     h.add_argument("out", type=Path)
     h.add_argument("--license", default="cc-by-4.0")
-    h.add_argument("--shard-mb", type=float, default=256.0, help="size of each Parquet shard")
+    h.add_argument("--shard-mb", type=positive(float), default=256.0, help="size of each Parquet shard")
     h.add_argument("--no-frame-images", action="store_true",
                    help="leave the frames config's images out (the <camera>_frames configs hold every frame)")
     h.set_defaults(func=cmd_export_hf)
@@ -134,5 +136,5 @@ def _register_hub(sub) -> None:
     p.add_argument("--private", action="store_true")
     p.add_argument("--revision", help="branch to upload to (created if needed; default main)")
     p.add_argument("--license", default="cc-by-4.0")
-    p.add_argument("--shard-mb", type=float, default=256.0)
+    p.add_argument("--shard-mb", type=positive(float), default=256.0)
     p.set_defaults(func=cmd_publish)

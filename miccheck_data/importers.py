@@ -30,6 +30,15 @@ def _labels_for(path: Path, root: Path, regex: re.Pattern | None, label_key: str
     return labels
 
 
+def _compile(pattern: str | None, what: str) -> re.Pattern | None:
+    if not pattern:
+        return None
+    try:
+        return re.compile(pattern)
+    except re.error as exc:
+        raise MicCheckError(None, what, f"not a valid regular expression {pattern!r} ({exc})") from None
+
+
 def import_audio_files(folder: str | Path, out: str | Path, *, label_regex: str | None = None,
                        label_key: str = "object", test_regex: str | None = None, name: str | None = None,
                        progress: bool = True) -> Dataset:
@@ -48,8 +57,8 @@ def import_audio_files(folder: str | Path, out: str | Path, *, label_regex: str 
     files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in AUDIO_SUFFIXES)
     if not files:
         raise DatasetError(folder, None, f"no audio files ({', '.join(AUDIO_SUFFIXES)}) found")
-    regex = re.compile(label_regex) if label_regex else None
-    test = re.compile(test_regex) if test_regex else None
+    regex = _compile(label_regex, "--label-regex")
+    test = _compile(test_regex, "--test-regex")
     ds = Dataset.create(out, name=name or folder.name, exist_ok=True)
     train_ids, test_ids = [], []
     with ds.deferred():

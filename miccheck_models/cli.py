@@ -5,6 +5,8 @@ import json
 import time
 from pathlib import Path
 
+from miccheck_data.cli_types import fraction, int_list, non_negative, positive
+
 
 def cmd_train_melcnn(args) -> int:
     from .melcnn.train import TrainConfig, model_config_for, train_melcnn
@@ -14,7 +16,7 @@ def cmd_train_melcnn(args) -> int:
                      num_workers=args.workers, train_split=args.train_split, val_split=args.val_split,
                      augment=args.augment)
     model_cfg = model_config_for(args.dataset, label_key=args.label_key,
-                                 channels=tuple(int(c) for c in args.channels.split(",")), kernel_size=args.kernel_size)
+                                 channels=args.channels, kernel_size=args.kernel_size)
     m = train_melcnn(args.dataset, args.out, train_cfg=tc, model_cfg=model_cfg, resume=args.resume)
     print(f"validation accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
     print(f"confusion matrix: {Path(args.out) / 'confusion.png'}; metrics: {Path(args.out) / 'metrics.json'}")
@@ -55,8 +57,6 @@ def cmd_train_act(args) -> int:
 def cmd_eval_act(args) -> int:
     from .act.evaluate import evaluate_act_sim
 
-    if args.sim != "sound-sorting":
-        raise SystemExit(f"unknown simulation {args.sim!r}")
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
                          temporal_ensemble=args.temporal_ensemble)
@@ -113,19 +113,19 @@ def register_rollout(sub) -> None:
     p = sub.add_parser("rollout", help="run a trained ACT policy on the follower arm and record it")
     p.add_argument("run", help="ACT run folder")
     p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
-    p.add_argument("--episodes", type=int, default=1)
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (paper: 50)")
-    p.add_argument("--reset-seconds", type=float, default=1.0)
+    p.add_argument("--episodes", type=positive(int), default=1)
+    p.add_argument("--seconds", type=positive(float), default=10.0)
+    p.add_argument("--rate", type=positive(float), default=50.0, help="control rate in Hz (paper: 50)")
+    p.add_argument("--reset-seconds", type=non_negative(float), default=1.0)
     p.add_argument("--condition", default="", help="label stored with each rollout")
-    p.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
+    p.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
                    help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
     p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`)")
     p.add_argument("--mic-name", default=None)
     p.add_argument("--sim", action="store_true", help="use the simulated stand-ins")
     p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
+    p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_rollout)
 
@@ -137,44 +137,44 @@ def register(sub) -> None:
     m = ts.add_parser("melcnn", help="Mel-spectrogram CNN classifier")
     m.add_argument("--dataset", required=True, type=Path)
     m.add_argument("--out", required=True, type=Path)
-    m.add_argument("--epochs", type=int, default=40, help="paper: 2000")
-    m.add_argument("--batch-size", type=int, default=32)
-    m.add_argument("--lr", type=float, default=3e-4)
+    m.add_argument("--epochs", type=positive(int), default=40, help="paper: 2000")
+    m.add_argument("--batch-size", type=positive(int), default=32)
+    m.add_argument("--lr", type=positive(float), default=3e-4)
     m.add_argument("--seed", type=int, default=0)
     m.add_argument("--split", choices=("episode", "window", "manifest"), default="episode",
                    help="episode: grouped by recording (default); window: the paper's stratified window split; "
                         "manifest: the dataset's named splits")
-    m.add_argument("--val-fraction", type=float, default=0.2)
+    m.add_argument("--val-fraction", type=fraction, default=0.2)
     m.add_argument("--train-split", default="train")
     m.add_argument("--val-split", default="test")
     m.add_argument("--label-key", default="object")
     m.add_argument("--clip", action="store_true", help="one window per episode (short clips)")
     m.add_argument("--augment", action="store_true", help="random time shifts and SpecAugment-style masks")
-    m.add_argument("--channels", default="16,32,64", help="widths of the three Conv-BN-ReLU blocks")
-    m.add_argument("--kernel-size", type=int, default=3)
-    m.add_argument("--workers", type=int, default=2)
+    m.add_argument("--channels", type=int_list, default=(16, 32, 64), help="widths of the three Conv-BN-ReLU blocks")
+    m.add_argument("--kernel-size", type=positive(int), default=3)
+    m.add_argument("--workers", type=non_negative(int), default=2)
     m.add_argument("--resume", action="store_true")
     m.set_defaults(func=cmd_train_melcnn)
 
     a = ts.add_parser("act", help="ACT policy (vision + audio + proprioception)")
     a.add_argument("--dataset", required=True, type=Path)
     a.add_argument("--out", required=True, type=Path)
-    a.add_argument("--steps", type=int, default=3000)
-    a.add_argument("--batch-size", type=int, default=16)
+    a.add_argument("--steps", type=positive(int), default=3000)
+    a.add_argument("--batch-size", type=positive(int), default=16)
     a.add_argument("--preset", choices=("small", "paper"), default="paper",
                    help="paper: the paper's table (real training); small: CPU-sized for tests and demos")
     a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
     a.add_argument("--camera", help="train on this camera only (default: every camera)")
-    a.add_argument("--audio-window", type=float, default=0.2, help="seconds of audio per observation (paper: 0.2)")
-    a.add_argument("--audio-tokens", type=int, default=1,
+    a.add_argument("--audio-window", type=positive(float), default=0.2, help="seconds of audio per observation (paper: 0.2)")
+    a.add_argument("--audio-tokens", type=positive(int), default=1,
                    help="split the audio window into this many time segments, one token each")
     a.add_argument("--state-velocity", action="store_true",
                    help="append joint velocities to the state (one frame of positions cannot tell a shake's direction)")
-    a.add_argument("--oversample-motion", type=float, default=0.0, metavar="K",
+    a.add_argument("--oversample-motion", type=non_negative(float), default=0.0, metavar="K",
                    help="draw frames with weight 1 + K * (chunk acceleration / mean): fast, brief motions more often")
-    a.add_argument("--image-shift", type=int, default=0, metavar="PX",
+    a.add_argument("--image-shift", type=non_negative(int), default=0, metavar="PX",
                    help="augment: shift each training image by up to PX pixels (edges repeated)")
-    a.add_argument("--workers", type=int, default=2)
+    a.add_argument("--workers", type=non_negative(int), default=2)
     a.add_argument("--device", default="cpu", help="cpu or cuda (use torchrun -m miccheck_models.act.train for several GPUs)")
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--resume", action="store_true")
@@ -194,12 +194,12 @@ def register(sub) -> None:
     a = es.add_parser("act")
     a.add_argument("run", type=Path)
     a.add_argument("--sim", default="sound-sorting", choices=("sound-sorting",))
-    a.add_argument("--episodes", type=int, default=10, help="episodes per condition")
+    a.add_argument("--episodes", type=positive(int), default=10, help="episodes per condition")
     a.add_argument("--seed", type=int, default=1000)
     a.add_argument("--out", type=Path)
-    a.add_argument("--n-action-steps", type=int, default=None,
+    a.add_argument("--n-action-steps", type=positive(int), default=None,
                    help="actions executed from each chunk before predicting again (default: the run's)")
-    a.add_argument("--temporal-ensemble", type=float, default=None, metavar="COEFF",
+    a.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
                    help="ACT temporal ensembling (e.g. 0.01): predict every step and average")
     a.add_argument("--no-video", action="store_true")
     a.set_defaults(func=cmd_eval_act)
@@ -207,7 +207,7 @@ def register(sub) -> None:
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")
     p.add_argument("run", type=Path)
     p.add_argument("file", type=Path)
-    p.add_argument("--hop", type=float, default=None, help="hop between windows in seconds (default: window length)")
+    p.add_argument("--hop", type=positive(float), default=None, help="hop between windows in seconds (default: window length)")
     p.set_defaults(func=cmd_classify)
 
     register_rollout(sub)
@@ -219,6 +219,6 @@ def register(sub) -> None:
     p = sub.add_parser("demo", help="synthesise the material benchmark and train the Mel-CNN on it")
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--takes-per-class", type=int, default=40)
-    p.add_argument("--epochs", type=int, default=40)
+    p.add_argument("--takes-per-class", type=positive(int), default=40)
+    p.add_argument("--epochs", type=positive(int), default=40)
     p.set_defaults(func=cmd_demo)

@@ -17,6 +17,7 @@ __all__ = ["MELCNN", "ACT", "kind_of", "read_json", "read_config", "load_tensors
 
 MELCNN, ACT = "melcnn", "act"
 _NAMES = {MELCNN: "Mel-CNN", ACT: "ACT"}
+_A = {MELCNN: "a Mel-CNN", ACT: "an ACT"}
 T = TypeVar("T")
 
 
@@ -48,18 +49,18 @@ def read_json(path: str | Path) -> dict:
 def read_config(folder: str | Path, kind: str) -> dict:
     """The ``config.json`` of a ``kind`` run folder, checked to be that kind of run."""
     folder = Path(folder)
-    name = _NAMES[kind]
+    name, a_name = _NAMES[kind], _A[kind]
     if not folder.exists():
         raise MicCheckError(folder, None, f"no such {name} run folder")
     if not folder.is_dir():
-        raise MicCheckError(folder, None, f"not a {name} run folder (a file, not a folder)")
+        raise MicCheckError(folder, None, f"not {a_name} run folder (a file, not a folder)")
     if not (folder / "config.json").is_file():
-        raise MicCheckError(folder, "config.json", f"missing: not a {name} run folder")
+        raise MicCheckError(folder, "config.json", f"missing: not {a_name} run folder")
     config = read_json(folder / "config.json")
     found = kind_of(config)
     if found != kind:
-        what = f"an {_NAMES[found]} run" if found == ACT else f"a {_NAMES[found]} run" if found else "no MicCheck run"
-        raise MicCheckError(folder / "config.json", None, f"describes {what}, not a {name} run")
+        what = f"{_A[found]} run" if found else "no MicCheck run"
+        raise MicCheckError(folder / "config.json", None, f"describes {what}, not {a_name} run")
     return config
 
 

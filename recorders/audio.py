@@ -87,7 +87,8 @@ def import_sounddevice():
         ) from None
     except ImportError:
         raise AudioUnavailableError(
-            "python-sounddevice is not installed; install the recording extras: pip install 'miccheck[record]'"
+            "sounddevice is not installed (pip install 'miccheck[record]'; "
+            "it also needs the PortAudio system library, libportaudio2 on Debian/Ubuntu)"
         ) from None
     return sounddevice
 

@@ -27,7 +27,7 @@ def list_serial_ports() -> list[dict]:
     try:
         from serial.tools import list_ports
     except ImportError:
-        return [{"error": "pyserial is not installed: pip install 'miccheck[record]'"}]
+        return [{"error": "pyserial is not installed (a dependency of miccheck: pip install pyserial)"}]
     out = []
     for p in sorted(list_ports.comports(), key=lambda p: p.device):
         hint = _SERVO_ADAPTERS.get((p.vid, p.pid)) if p.vid is not None else None

@@ -62,7 +62,12 @@ def default_features(sample_rate: int) -> LogMelConfig:
 def model_config_for(dataset, **overrides) -> MelCNNConfig:
     """Default model settings for a dataset: features scaled to its highest audio sample rate."""
     ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
-    rate = max(a["sample_rate"] for e in ds.entries for a in e["audio"].values())
+    rates = [a["sample_rate"] for e in ds.entries for a in e["audio"].values()]
+    if not rates:
+        from miccheck_data.errors import DatasetError
+
+        raise DatasetError(ds.root, "episodes", f"no episodes with audio to train on ({len(ds.entries)} episodes)")
+    rate = max(rates)
     return MelCNNConfig(features=default_features(rate), **overrides)
 
 
@@ -267,6 +272,10 @@ def classify_file(run: str | Path, wav: str | Path, *, hop_s: float | None = Non
         from miccheck_data.errors import MicCheckError
 
         raise MicCheckError(wav, None, f"cannot read audio file ({exc})") from None
+    if len(data) == 0:
+        from miccheck_data.errors import MicCheckError
+
+        raise MicCheckError(wav, None, "the file holds no audio (0 frames): nothing to classify")
     x = torch.from_numpy(data.T.copy())
     if sr != rate:
         x = torch.clamp(torch.round(AF.resample(x.float(), sr, rate)), -32768, 32767).to(torch.int16)
