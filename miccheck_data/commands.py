@@ -1,6 +1,7 @@
 """Data subcommands beyond the schema tools: simulated datasets and imports."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from .cli_types import positive
@@ -27,8 +28,11 @@ def cmd_synth_sound_sorting(args) -> int:
 def cmd_import_wav(args) -> int:
     from .importers import import_audio_files
 
+    def warn(message: str) -> None:
+        print(f"miccheck: warning: {message}", file=sys.stderr)
+
     ds = import_audio_files(args.folder, args.out, label_regex=args.label_regex, label_key=args.label_key,
-                            test_regex=args.test_regex)
+                            test_regex=args.test_regex, warn=warn)
     splits = ", ".join(f"{k} {len(v)}" for k, v in ds.manifest["splits"].items())
     print(f"imported {len(ds)} files into {ds.root}" + (f" (splits: {splits})" if splits else ""))
     return 0

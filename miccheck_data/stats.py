@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+CHUNK_ROWS = 1 << 20  # rows per float64 chunk in RunningStats.of (8 MB per feature)
+
 
 @dataclass
 class RunningStats:
@@ -18,10 +20,17 @@ class RunningStats:
 
     @classmethod
     def of(cls, x: np.ndarray) -> "RunningStats":
-        """Stats of ``x`` (rows, features), computed in float64."""
-        x = np.asarray(x, dtype=np.float64)
+        """Stats of ``x`` (rows, features), computed in float64 (in chunks of ``CHUNK_ROWS`` rows, merged, so
+        a long recording never needs a float64 copy of itself: 10 min of 48 kHz audio is 230 MB in float64)."""
+        x = np.asarray(x)
         if x.ndim == 1:
             x = x[:, None]
+        if len(x) > CHUNK_ROWS:
+            out = cls.of(x[:0])
+            for i in range(0, len(x), CHUNK_ROWS):
+                out = out.merge(cls.of(x[i:i + CHUNK_ROWS]))
+            return out
+        x = x.astype(np.float64)
         if len(x) == 0:
             d = x.shape[1]
             return cls(0, np.zeros(d), np.zeros(d), np.full(d, np.inf), np.full(d, -np.inf))

@@ -263,6 +263,19 @@ def test_specific_broken_inputs(bad, capsys, monkeypatch):
     assert not failures, "\n\n".join(failures)
 
 
+def test_train_melcnn_refuses_one_class(bad, capsys, tmp_path):
+    """One class is learnt by a constant: "accuracy 1.0" would mean nothing, so training refuses."""
+    from miccheck_data.importers import import_audio_files
+
+    (tmp_path / "wavs" / "cup").mkdir(parents=True)
+    for i in range(4):
+        sf.write(str(tmp_path / "wavs" / "cup" / f"{i}.wav"),
+                 np.random.default_rng(i).integers(-3000, 3000, 16_000).astype(np.int16), 16_000)
+    one = import_audio_files(tmp_path / "wavs", tmp_path / "one", progress=False).root
+    rc, _, err = run_main(capsys, "train", "melcnn", "--dataset", one, "--out", tmp_path / "run", "--workers", "0")
+    assert_clean(rc, err, match="only one class ('cup')")
+
+
 def test_unanticipated_failure_says_unexpected(capsys, monkeypatch, tmp_path):
     """The last-resort handler: a bug is one line with its type, and MICCHECK_DEBUG=1 shows the traceback."""
     import miccheck_data.cli as cli

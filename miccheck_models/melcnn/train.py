@@ -143,6 +143,13 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     if model_cfg is None:
         model_cfg = model_config_for(ds, label_key=tc.label_key)
     view = make_view(ds, model_cfg, clip=tc.clip)
+    if len(view.classes) < 2:
+        # One class is learnt perfectly by a constant: "accuracy 1.0" would say nothing about the sensor.
+        from miccheck_data.errors import DatasetError
+
+        raise DatasetError(ds.root, f"labels/{model_cfg.label_key}",
+                           f"only one class ({', '.join(map(repr, view.classes)) or 'none'}) in {len(view)} windows: "
+                           "a classifier needs at least two (record or import another object, or blank takes)")
     model_cfg.class_names = list(view.classes)
     split = view.split(tc.split, val_fraction=tc.val_fraction, seed=tc.seed,
                        train_split=tc.train_split, val_split=tc.val_split, dataset=ds)
