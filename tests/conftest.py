@@ -6,6 +6,8 @@ import pytest
 
 from miccheck_data import AudioSpec, CameraSpec, Dataset, EpisodeWriter, RobotSpec
 
+from _ci_standins import pytest_runtest_makereport  # noqa: F401  (under CI a stand-in test that skips fails)
+
 T0 = 5_000_000_000  # an arbitrary host monotonic start time (ns)
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
 
@@ -68,3 +70,24 @@ def small_dataset(tmp_path):
     for i, obj in enumerate(objects):
         write_episode(ds.new_episode, seed=i, labels={"object": obj, "interaction": "tap", "condition": ""})
     return Dataset.open(tmp_path / "ds")
+
+
+def pty_available() -> tuple[bool, str]:
+    """Whether a pseudo-terminal (the Feetech simulator's bus) can be opened here, and why not."""
+    import os
+
+    try:
+        master, slave = os.openpty()
+    except OSError as exc:
+        return False, f"cannot open a pseudo-terminal for the simulated servo bus ({exc})"
+    os.close(master)
+    os.close(slave)
+    return True, ""
+
+
+@pytest.fixture
+def pty_bus():
+    """Skip (a failure under CI, see ``_ci_standins``) when no pseudo-terminal can be opened."""
+    ok, reason = pty_available()
+    if not ok:
+        pytest.skip(reason)

@@ -16,8 +16,11 @@ IDS = (1, 2, 3, 4, 5, 6)
 START = {i: 400 * i + 7 for i in IDS}  # distinct per id, so mix-ups show
 
 
+pytestmark = pytest.mark.standin
+
+
 @pytest.fixture
-def sim():
+def sim(pty_bus):
     with ServoBusSimulator(positions=START) as s:
         yield s
 
@@ -293,7 +296,7 @@ def _ramp(t):
     return {i: BASE[i] + min(RATE * t, 600.0) for i in IDS}
 
 
-def test_one_percent_faults_never_yield_stale_or_zero_values():
+def test_one_percent_faults_never_yield_stale_or_zero_values(pty_bus):
     faults = FaultConfig(missing=0.0025, late=0.0025, corrupt=0.0025, error_bits=0.0025, late_delay_s=0.03)
     with ServoBusSimulator(trajectory=_ramp, faults=faults, seed=1234) as sim, FeetechBus(
         sim.port_path, timeout_s=0.02, retries=2
