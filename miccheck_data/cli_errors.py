@@ -69,6 +69,8 @@ def describe_failure(exc: BaseException, command: str) -> tuple[str, bool]:
     if isinstance(exc, ModuleNotFoundError) and exc.name:
         top = exc.name.split(".")[0]
         return f"{command}: {top} is not installed ({INSTALL_HINTS.get(top, f'pip install {top}')})", True
+    if isinstance(exc, BrokenPipeError):
+        return f"{command}: its output was closed (broken pipe)", True
     if isinstance(exc, OSError):
         if exc.errno == errno.ENOSPC:
             where = exc.filename or command

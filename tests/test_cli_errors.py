@@ -339,6 +339,7 @@ def test_hub_commands_unreachable_or_failing(where, bad, server500, tmp_path):
                  ["push-model", bad["mel"], "me/mel"], ["pull-model", "me/mel", "--out", tmp_path / "pulled"]):
         r = cli(*argv, env_extra={"HF_ENDPOINT": endpoint}, tmp=tmp_path / "tmp")
         line = assert_clean(r.returncode, r.stderr, match=endpoint)
+        assert ("cannot reach the Hub at" if where == "closed" else "answered 500") in line, line
         assert TOKEN not in r.stderr + r.stdout, line
         assert ("me/rec" if "rec" in str(argv) else "me/mel") in line
     assert not (tmp_path / "imp").exists() and not (tmp_path / "pulled").exists()

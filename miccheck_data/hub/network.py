@@ -56,12 +56,21 @@ def scrub(text: str, *tokens: str | None) -> str:
     return _TOKENISH.sub("***", text)
 
 
-def _root_cause(exc: BaseException) -> BaseException:
-    seen = set()
-    while (exc.__cause__ or exc.__context__) is not None and id(exc) not in seen:
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return exc
+def _chain(exc: BaseException) -> list[BaseException]:
+    """``exc`` and the exceptions it was raised from, outermost first."""
+    out = [exc]
+    while (out[-1].__cause__ or out[-1].__context__) is not None and len(out) < 20:
+        out.append(out[-1].__cause__ or out[-1].__context__)
+    return out
+
+
+def _status(exc: BaseException):
+    """The HTTP response of the first exception in the chain that carries one, else None."""
+    for e in _chain(exc):
+        response = getattr(e, "response", None)
+        if isinstance(getattr(response, "status_code", None), int):
+            return response
+    return None
 
 
 def hub_error(repo_id: str | None, step: str, exc: BaseException, *, endpoint: str | None = None,
@@ -69,13 +78,13 @@ def hub_error(repo_id: str | None, step: str, exc: BaseException, *, endpoint: s
     """One line for a failed Hub call: what was asked (``step``), where, and the HTTP status or the
     connection problem; never the server's body or the token."""
     where = hub_endpoint(endpoint)
-    response = getattr(exc, "response", None)
-    status = getattr(response, "status_code", None)
-    if isinstance(status, int):
+    response = _status(exc)
+    if response is not None:
+        status = response.status_code
         reason = getattr(response, "reason_phrase", None) or getattr(response, "reason", None) or ""
         problem = f"the Hub at {where} answered {status} {reason}".rstrip() + _HINTS.get(status, "")
     else:
-        cause = _root_cause(exc)
+        cause = _chain(exc)[-1]
         first = (str(cause).strip().splitlines() or [""])[0]
         if first.startswith("Got: "):  # LocalEntryNotFoundError wraps the client's error as text
             first = first[5:]

@@ -80,7 +80,7 @@ def cmd_rollout(args) -> int:
         from recorders.devices import HardwareRig, hardware_config_from, load_config
 
         if not args.config:
-            print("miccheck rollout: error: give --config FILE.json (the rig of `miccheck record --config`) or --sim",
+            print("miccheck: error: rollout: give --config FILE.json (the rig of `miccheck record --config`) or --sim",
                   file=sys.stderr)
             return 2
         rig = HardwareRig(hardware_config_from(load_config(args.config)))
