@@ -18,7 +18,8 @@ import traceback
 
 from .errors import MicCheckError
 
-__all__ = ["ArgumentParser", "command_name", "describe_failure", "report_failure", "EXIT_ERROR", "DEBUG_ENV"]
+__all__ = ["ArgumentParser", "command_name", "describe_failure", "missing_module", "report_failure", "EXIT_ERROR",
+           "DEBUG_ENV"]
 
 EXIT_ERROR = 2
 # What to install when an import fails: the optional extra, or the distribution of a core dependency.
@@ -62,13 +63,20 @@ def command_name(args: argparse.Namespace) -> str:
     return " ".join(p for p in parts if p) or "miccheck"
 
 
+def missing_module(exc: ImportError) -> str:
+    """``"sounddevice is not installed (pip install ...)"`` for a failed import: what to install."""
+    if not exc.name:
+        return str(exc)
+    top = exc.name.split(".")[0]
+    return f"{top} is not installed ({INSTALL_HINTS.get(top, f'pip install {top}')})"
+
+
 def describe_failure(exc: BaseException, command: str) -> tuple[str, bool]:
     """``(message, anticipated)``: the text after ``miccheck: error: `` and whether it is a known failure."""
     if isinstance(exc, MicCheckError):
         return str(exc), True
     if isinstance(exc, ModuleNotFoundError) and exc.name:
-        top = exc.name.split(".")[0]
-        return f"{command}: {top} is not installed ({INSTALL_HINTS.get(top, f'pip install {top}')})", True
+        return f"{command}: {missing_module(exc)}", True
     if isinstance(exc, BrokenPipeError):
         return f"{command}: its output was closed (broken pipe)", True
     if isinstance(exc, OSError):

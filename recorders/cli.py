@@ -32,8 +32,13 @@ def register(sub) -> None:
     try:
         from .so101.cli import add_calibrate_command
     except ImportError as exc:  # scservo_sdk or pyserial missing: say so when the command is used
-        reason = str(exc)
-        p = sub.add_parser("calibrate", help="record an SO-101 arm's range of motion (unavailable)")
+        from miccheck_data.cli_errors import missing_module
+
+        reason = missing_module(exc)
+        # prefix_chars that no argument starts with: every argument, options included, lands in `rest`,
+        # so the command says why it is unavailable instead of rejecting its own options.
+        p = sub.add_parser("calibrate", help="record an SO-101 arm's range of motion (unavailable)",
+                           prefix_chars="\0", add_help=False)
         p.add_argument("rest", nargs=argparse.REMAINDER)
         p.set_defaults(func=lambda args: _unavailable("calibrate", reason))
     else:

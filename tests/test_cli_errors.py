@@ -357,3 +357,15 @@ def test_record_without_sounddevice_names_the_extra(tmp_path):
     assert "libportaudio2" in r.stderr
     r = cli("devices", "--no-cameras", env_extra=extra, tmp=tmp_path)
     assert r.returncode == 0 and "miccheck[record]" in r.stdout + r.stderr, r.stdout + r.stderr
+
+
+def test_missing_servo_sdk_says_what_to_install(tmp_path):
+    """``scservo_sdk`` (feetech-servo-sdk, a core dependency) absent: record and calibrate say what to install."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text("import sys\nsys.modules['scservo_sdk'] = None\n")
+    extra = {"PYTHONPATH": os.pathsep.join([str(site), str(REPO), os.environ.get("PYTHONPATH", "")])}
+    for argv in (["record", tmp_path / "out", "--sim", "--seconds", "0.3"],
+                 ["calibrate", "--sim", "--out", tmp_path / "c.json"]):
+        r = cli(*argv, env_extra=extra, tmp=tmp_path)
+        assert_clean(r.returncode, r.stderr, match="scservo_sdk is not installed (pip install feetech-servo-sdk)")
