@@ -60,10 +60,12 @@ def _files(run: Path) -> list[str]:
 
 
 def _load_json(path: Path) -> dict:
+    """A run's optional JSON file for the card: {} when missing or unreadable (the card just says less)."""
     try:
-        return json.loads(path.read_text()) if path.is_file() else {}
-    except json.JSONDecodeError:
+        data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    except (ValueError, RecursionError, OSError):  # not JSON, not UTF-8
         return {}
+    return data if isinstance(data, dict) else {}
 
 
 def model_card(run: str | Path, repo_id: str, *, license: str = "apache-2.0") -> str:

@@ -135,6 +135,7 @@ def bad(tmp_path_factory):
         damaged(b["mel"], "mel_random", lambda d: (d / "model.safetensors").write_bytes(os.urandom(4096))),
         damaged(b["mel"], "mel_wrong_config",
                 lambda d: (d / "config.json").write_text(json.dumps({"model": "miccheck-melcnn", "nope": 1}))),
+        damaged(b["mel"], "mel_bad_train_config", lambda d: (d / "train_config.json").write_bytes(b"\xff\xfe[")),
         b["act"],  # a run of the other model type
         b["empty"],
         b["text"],

@@ -244,7 +244,9 @@ def evaluate_melcnn(run: str | Path, dataset, *, split: str | None = None, seed:
     run = Path(run)
     model = MelCNN.from_pretrained(run)
     ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
-    saved = json.loads((run / "train_config.json").read_text()) if (run / "train_config.json").exists() else {}
+    from ..run_folder import read_json
+
+    saved = read_json(run / "train_config.json") if (run / "train_config.json").exists() else {}
     tc = saved.get("train", {})
     view = make_view(ds, model.config, clip=tc.get("clip", False), classes=model.config.class_names)
     if all_windows:
