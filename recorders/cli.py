@@ -24,6 +24,8 @@ import sys
 
 def register(sub) -> None:
     """Add the recording subcommands to the ``miccheck`` parser."""
+    from miccheck_data.cli_types import non_negative, positive
+
     p = sub.add_parser("devices", help="list audio inputs, cameras and serial ports for recording")
     p.add_argument("--json", action="store_true")
     p.add_argument("--no-cameras", action="store_true", help="do not probe /dev/video* (opening cameras can be slow)")
@@ -51,13 +53,13 @@ def register(sub) -> None:
                     "one, the episodes are recorded back to back with the reset pause.")
     p.add_argument("out", metavar="OUT", help="dataset folder (created if missing)")
     g = p.add_argument_group("episodes")
-    g.add_argument("--episodes", type=int, default=None, help="number of episodes (default 1)")
-    g.add_argument("--seconds", type=float, default=None, help="length of each episode (default 10)")
+    g.add_argument("--episodes", type=positive(int), default=None, help="number of episodes (default 1)")
+    g.add_argument("--seconds", type=positive(float), default=None, help="length of each episode (default 10)")
     g.add_argument("--task", default=None, help="task name stored with each episode")
     g.add_argument("--label", action="append", default=[], metavar="KEY=VALUE",
                    help="episode label; repeat for more keys; VALUE a,b,c cycles over the episodes")
-    g.add_argument("--reset-seconds", type=float, default=None, help="pause between episodes (default 5; 1 with --sim)")
-    g.add_argument("--rate", type=float, default=None, help="control rate in Hz (default 50)")
+    g.add_argument("--reset-seconds", type=non_negative(float), default=None, help="pause between episodes (default 5; 1 with --sim)")
+    g.add_argument("--rate", type=positive(float), default=None, help="control rate in Hz (default 50)")
     g.add_argument("--name", default=None, help="dataset name when OUT is created")
     g.add_argument("--quiet", action="store_true", help="no status line")
     h = p.add_argument_group("hardware")
@@ -68,7 +70,7 @@ def register(sub) -> None:
     h.add_argument("--camera", action="append", default=[], metavar="[NAME=]DEVICE",
                    help="camera device or index; repeat for more cameras (first is 'front')")
     h.add_argument("--camera-size", default="640x480", metavar="WxH")
-    h.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
+    h.add_argument("--fps", type=positive(float), default=30.0, help="camera frame rate (default 30)")
     h.add_argument("--mic", metavar="NAME|INDEX", help="audio input (name substring or index; see `miccheck devices`)")
     h.add_argument("--mic-latency", default="block", metavar="block|reported|SECONDS",
                    help="how much older than its callback a block's first sample is: block (default; the "
@@ -82,7 +84,7 @@ def register(sub) -> None:
     s.add_argument("--fault-rate", type=float, default=0.0, help="per-reply servo fault probability (--sim)")
     s.add_argument("--sim-video", metavar="FILE", help="video file for the simulated camera")
     s.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
-    s.add_argument("--sync-every", type=float, default=0.0, metavar="S",
+    s.add_argument("--sync-every", type=non_negative(float), default=0.0, metavar="S",
                    help="inject a flash frame + click every S seconds (--sim alignment checks)")
     s.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_record)

@@ -234,6 +234,8 @@ def _specific(b) -> list[tuple[list, int]]:
               (["calibrate", b["missing"] / "tty", "--out", b["root"] / "c.json", "--seconds", "0.1"], 2),
               (["calibrate", "--sim", "--out", b["root"] / "c.json", "--seconds", "-1"], 2),
               (["record", b["root"] / "r", "--sim", "--seconds", "x"], 2),
+              (["record", b["root"] / "r", "--sim", "--fps", "0"], 2),
+              (["record", b["root"] / "r", "--sim", "--fault-rate", "2"], 2),
               (["record", b["root"] / "r", "--sim", "--label", "novalue"], 2),
               (["record", b["root"] / "r", "--config", b["missing"] / "rig.json"], 2),
               (["record", b["root"] / "r", "--config", b["text"]], 2),
