@@ -93,8 +93,11 @@ def describe_failure(exc: BaseException, command: str) -> tuple[str, bool]:
 
 def report_failure(exc: BaseException, command: str) -> int:
     """Print the one line for ``exc`` (after the traceback when ``MICCHECK_DEBUG`` is set); exit 2."""
+    from .hub.network import scrub
+
     message, anticipated = describe_failure(exc, command)
     if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
         traceback.print_exception(exc)
-    print(f"miccheck: error: {message}", file=sys.stderr)
+    # The Hub token never reaches the terminal, whatever an unanticipated error carries.
+    print(f"miccheck: error: {scrub(message, shapes=not anticipated)}", file=sys.stderr)
     return EXIT_ERROR

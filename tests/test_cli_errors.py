@@ -293,6 +293,14 @@ def test_unanticipated_failure_says_unexpected(capsys, monkeypatch, tmp_path):
     monkeypatch.setenv("MICCHECK_DEBUG", "1")
     rc, _, err = run_main(capsys, "info", tmp_path)
     assert rc == 2 and "Traceback" in err and err.strip().endswith("(set MICCHECK_DEBUG=1 for the traceback)")
+    monkeypatch.delenv("MICCHECK_DEBUG")
+
+    def leaky(args):
+        raise RuntimeError(f"server said: you sent Bearer {TOKEN}")
+
+    monkeypatch.setattr(cli, "cmd_info", leaky)
+    rc, _, err = run_main(capsys, "info", tmp_path)
+    assert rc == 2 and "unexpected RuntimeError: server said: you sent Bearer ***" in err and TOKEN not in err
 
 
 # ------------------------------------------------------------------------------- real processes

@@ -48,12 +48,13 @@ def hub_endpoint(endpoint: str | None = None) -> str:
         return os.environ.get("HF_ENDPOINT", "https://huggingface.co")
 
 
-def scrub(text: str, *tokens: str | None) -> str:
-    """``text`` with the given tokens, ``HF_TOKEN`` and anything shaped like a token replaced by ``***``."""
+def scrub(text: str, *tokens: str | None, shapes: bool = True) -> str:
+    """``text`` with the given tokens and ``HF_TOKEN`` replaced by ``***``; with ``shapes`` also anything
+    shaped like a token (``hf_...``, what follows ``Bearer``)."""
     for t in (*tokens, os.environ.get("HF_TOKEN"), os.environ.get("HUGGING_FACE_HUB_TOKEN")):
         if t and len(t) >= 4:
             text = text.replace(t, "***")
-    return _TOKENISH.sub("***", text)
+    return _TOKENISH.sub("***", text) if shapes else text
 
 
 def _chain(exc: BaseException) -> list[BaseException]:
