@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Iterator
 
 
+from . import manifest as manifest_check
 from . import schema
 from .errors import DatasetError
-from .reader import EpisodeReader, check_version
+from .reader import EpisodeReader
 from .stats import RunningStats
 from .writer import EpisodeWriter
 
@@ -38,8 +39,13 @@ def episode_stats(ep: EpisodeReader) -> dict[str, RunningStats]:
 
 
 def _write_json_atomic(path: Path, obj: dict) -> None:
+    """Write ``obj`` to ``path`` via a temporary file, fsync and rename, with the usual file mode
+    (0o666 less the umask; ``mkstemp`` alone would leave it 0600, unreadable to other users)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.fchmod(fd, 0o666 & ~mask)
         with os.fdopen(fd, "w") as fh:
             json.dump(obj, fh, indent=1, sort_keys=True)
             fh.flush()
@@ -90,17 +96,14 @@ class Dataset:
 
     @classmethod
     def open(cls, root: str | Path) -> "Dataset":
+        """Open a dataset folder; ``DatasetError`` (``SchemaVersionError`` for the version) naming the first
+        problem of a manifest that is unreadable or not the right shape (``manifest.manifest_problems``)."""
         root = Path(root)
         path = root / schema.MANIFEST_NAME
         if not path.exists():
             raise DatasetError(root, schema.MANIFEST_NAME, "not a MicCheck dataset (no manifest.json)")
-        try:
-            manifest = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise DatasetError(path, None, f"manifest is not valid JSON ({exc})") from None
-        if manifest.get("format") != schema.DATASET_FORMAT:
-            raise DatasetError(path, "format", f"expected {schema.DATASET_FORMAT!r}, found {manifest.get('format')!r}")
-        check_version(path, manifest.get("schema_version"))
+        manifest = manifest_check.load_manifest(path)
+        manifest_check.check_manifest(path, manifest)
         for key in ("episodes", "splits", "stats"):
             manifest.setdefault(key, [] if key == "episodes" else {})
         return cls(root, manifest)
@@ -135,7 +138,8 @@ class Dataset:
         return len(self.entries)
 
     def episode_path(self, entry: dict) -> Path:
-        return self.root / entry["file"]
+        """The file of a manifest entry; ``DatasetError`` for one outside ``episodes/`` or behind a symlink."""
+        return manifest_check.episode_file(self.root, entry.get("file"))
 
     def _next_id(self) -> str:
         used = {e["episode_id"] for e in self.entries} | {Path(p).stem for p in (self._pending or [])}
@@ -147,7 +151,7 @@ class Dataset:
 
     def new_episode(self, *, episode_id: str | None = None, **writer_kwargs) -> "DatasetEpisodeWriter":
         """An EpisodeWriter for ``episodes/<id>.h5`` that registers the episode when it closes."""
-        episode_id = episode_id or self._next_id()
+        episode_id = schema.check_episode_id(episode_id or self._next_id(), path=self.root)
         path = self.root / schema.EPISODES_DIR / f"{episode_id}{schema.EPISODE_SUFFIX}"
         return DatasetEpisodeWriter(self, path, episode_id=episode_id, **writer_kwargs)
 
@@ -161,7 +165,9 @@ class Dataset:
         for path in map(Path, paths):
             if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
                 raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
+            manifest_check.episode_file(self.root, f"{schema.EPISODES_DIR}/{path.name}")  # name, no symlink
             with EpisodeReader(path) as ep:
+                schema.check_episode_id(ep.episode_id, path=path)
                 entries.append(self._entry(ep, path))
                 stats.append(episode_stats(ep))
         with self._locked() as m:
@@ -189,6 +195,7 @@ class Dataset:
 
     @staticmethod
     def _entry(ep: EpisodeReader, path: Path) -> dict:
+        """The manifest entry of a closed episode file, with its ``size`` (bytes) and ``sha256``."""
         return {
             "episode_id": ep.episode_id,
             "file": f"{schema.EPISODES_DIR}/{path.name}",
@@ -201,6 +208,7 @@ class Dataset:
             "audio": {n: {"samples": ep.audio(n).n_samples, "sample_rate": ep.audio(n).sample_rate}
                       for n in ep.audio_names},
             "cameras": {n: {"frames": len(ep.camera(n))} for n in ep.camera_names},
+            **manifest_check.file_record(path),
         }
 
     def reader(self, index_or_id: int | str) -> EpisodeReader:
@@ -210,6 +218,22 @@ class Dataset:
                 raise DatasetError(self.root, "episodes", f"no episode {index_or_id!r}")
             return EpisodeReader(self.episode_path(matches[0]))
         return EpisodeReader(self.episode_path(self.entries[index_or_id]))
+
+    def checked_readers(self) -> list[EpisodeReader]:
+        """A reader for every entry (the caller closes them), each file checked against its entry (episode
+        id, labels, duration; ``DatasetError`` for a swapped file, a symlink or a path outside
+        ``episodes/``). On any error the readers already opened are closed."""
+        readers: list[EpisodeReader] = []
+        try:
+            for e in self.entries:
+                path = self.episode_path(e)
+                readers.append(EpisodeReader(path))
+                manifest_check.check_entry(e, path, readers[-1], content=False)
+        except BaseException:
+            for ep in readers:
+                ep.close()
+            raise
+        return readers
 
     def __iter__(self) -> Iterator[EpisodeReader]:
         for e in self.entries:

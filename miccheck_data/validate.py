@@ -16,7 +16,7 @@ from . import schema
 from .errors import MicCheckError
 from .reader import decode_jpeg
 
-__all__ = ["Problem", "validate_episode", "validate_path"]
+__all__ = ["Problem", "validate_episode", "validate_dataset", "validate_path"]
 
 RATE_TOLERANCE = 0.02  # block-table rate may differ from the nominal rate by 2% (clock drift is far smaller)
 
@@ -288,28 +288,68 @@ def _check_events(c: _Checker, f: h5py.File) -> None:
 
 def validate_path(path: str | Path, *, decode_frames: bool = True) -> list[Problem]:
     """Validate an episode file or a whole dataset folder (manifest and every episode)."""
-    from .dataset import Dataset
-
     path = Path(path)
     if path.is_dir():
-        problems: list[Problem] = []
+        return validate_dataset(path, decode_frames=decode_frames)
+    return validate_episode(path, decode_frames=decode_frames)
+
+
+def validate_dataset(root: str | Path, *, decode_frames: bool = True) -> list[Problem]:
+    """Every problem of a dataset folder: the manifest's types and shape (``manifest.manifest_problems``),
+    entries whose file is missing, outside ``episodes/`` or a symlink, each listed file's own problems,
+    entries that disagree with their file (id, labels, duration, recorded size and SHA-256), and
+    unlisted or unfinished files in ``episodes/``. Files are compared by resolved path."""
+    from . import manifest as mf
+    from .reader import EpisodeReader
+
+    root = Path(root)
+    mpath = root / schema.MANIFEST_NAME
+    if not mpath.exists():
+        return [Problem(str(root), schema.MANIFEST_NAME, "not a MicCheck dataset (no manifest.json)")]
+    try:
+        m = mf.load_manifest(mpath)
+    except MicCheckError as exc:
+        return [Problem(exc.path or str(mpath), exc.field or "manifest", exc.problem)]
+    problems = [Problem(str(mpath), field, problem) for field, problem in mf.manifest_problems(m, mpath)]
+    if any(p.field in ("format", "schema_version") for p in problems):
+        return problems  # not a manifest this library reads: its entries mean nothing yet
+    entries = m.get("episodes") if isinstance(m.get("episodes"), list) else []
+    ep_dir = root / schema.EPISODES_DIR
+    listed: set[Path] = set()
+    for i, e in enumerate(entries):
+        if not mf.is_sound_entry(e):
+            continue  # already reported by manifest_problems
+        listed.add((root / e["file"]).absolute())
         try:
-            ds = Dataset.open(path)
+            p = mf.episode_file(root, e["file"], field=f"episodes[{i}].file")
         except MicCheckError as exc:
-            return [Problem(exc.path or str(path), exc.field or "manifest", exc.problem)]
-        listed = set()
-        for e in ds.entries:
-            p = ds.episode_path(e)
-            listed.add(p.name)
-            if not p.exists():
-                problems.append(Problem(str(p), "file", f"listed in the manifest as {e['episode_id']} but missing"))
-                continue
-            problems += validate_episode(p, decode_frames=decode_frames)
-        ep_dir = path / schema.EPISODES_DIR
+            problems.append(Problem(exc.path or str(mpath), exc.field or f"episodes[{i}].file", exc.problem))
+            continue
+        listed.add(p.resolve())
+        if not p.exists():
+            problems.append(Problem(str(p), "file", f"listed in the manifest as {e['episode_id']} but missing"))
+            continue
+        if not p.is_file():
+            problems.append(Problem(str(p), "file", f"listed in the manifest as {e['episode_id']} but not a file"))
+            continue
+        own = validate_episode(p, decode_frames=decode_frames)
+        problems += own
+        typed = not mf.entry_field_problems(i, e)
+        ep = None
+        try:
+            if not own and typed:
+                ep = EpisodeReader(p)
+            problems += [Problem(str(p), f"manifest {field}", problem)
+                         for field, problem in mf.entry_problems(e, p, ep)]
+        except Exception as exc:  # a file validate_episode passed but the reader refuses, or unreadable bytes
+            problems.append(Problem(str(p), "file", f"cannot compare with its manifest entry ({_short(exc)})"))
+        finally:
+            if ep is not None:
+                ep.close()
+    if ep_dir.is_dir() and not ep_dir.is_symlink():
         for p in sorted(ep_dir.glob("*")):
             if p.name.endswith(schema.PARTIAL_SUFFIX):
                 problems.append(Problem(str(p), "file", "unfinished recording (run `miccheck recover`)"))
-            elif p.suffix == schema.EPISODE_SUFFIX and p.name not in listed:
+            elif p.suffix == schema.EPISODE_SUFFIX and p.absolute() not in listed and p.resolve() not in listed:
                 problems.append(Problem(str(p), "file", "episode file not listed in the manifest"))
-        return problems
-    return validate_episode(path, decode_frames=decode_frames)
+    return problems

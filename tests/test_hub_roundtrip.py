@@ -104,7 +104,12 @@ def assert_same_dataset(a_root, b_root):
     a, b = Dataset.open(a_root), Dataset.open(b_root)
     assert a.name == b.name and a.manifest["splits"] == b.manifest["splits"]
     assert a.manifest["created_utc"] == b.manifest["created_utc"]
-    assert a.entries == b.entries
+    # the rebuilt files hold the same streams and attributes, but HDF5 lays the bytes out anew:
+    # every entry agrees except the recorded size and SHA-256 of its (new) file
+    bytes_of = ("size", "sha256")
+    assert [{k: v for k, v in e.items() if k not in bytes_of} for e in a.entries] == \
+        [{k: v for k, v in e.items() if k not in bytes_of} for e in b.entries]
+    assert all(set(bytes_of) <= set(e) for e in b.entries)
     assert a.manifest["stats"] == b.manifest["stats"]
     for ea, eb in zip(a, b):
         assert_same_episode(ea, eb)

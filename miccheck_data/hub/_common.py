@@ -5,7 +5,6 @@ Nothing here imports ``datasets`` or ``huggingface_hub`` at module level, so imp
 """
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import os
@@ -19,6 +18,7 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import DatasetError, MicCheckError
+from ..manifest import sha256_file  # noqa: F401  (the one SHA-256 helper; export and import use it from here)
 
 EXPORT_FORMAT = "miccheck.hf_export"
 EXPORT_FORMAT_VERSION = 1
@@ -86,14 +86,19 @@ def attrs_from_json(text: str, *, where: str = "attrs") -> dict:
     """Inverse of ``attrs_to_json``: name -> numpy/python value ready for ``h5py`` attrs."""
     try:
         raw = json.loads(text) if text else {}
-    except json.JSONDecodeError as exc:
-        raise DatasetError(None, where, f"not valid JSON ({exc})") from None
+    except (json.JSONDecodeError, TypeError, RecursionError) as exc:
+        raise DatasetError(None, where, f"not valid JSON ({exc})"[:200]) from None
+    if not isinstance(raw, dict):
+        raise DatasetError(None, where, "expected a JSON object of name -> {type, value}")
     out = {}
     for key, item in raw.items():
         kind = item.get("type") if isinstance(item, dict) else None
         if kind not in _TYPES:
             raise DatasetError(None, f"{where}/{key}", f"unknown attribute type {kind!r}")
-        value = _TYPES[kind](item["value"])
+        value = item.get("value")
+        if not (isinstance(value, _TYPES[kind]) or (kind == "float" and isinstance(value, int))) \
+                or (kind in ("int", "float") and isinstance(value, bool)):
+            raise DatasetError(None, f"{where}/{key}", f"value {value!r} is not of type {kind}"[:200])
         out[key] = {"bool": np.bool_, "int": np.int64, "float": np.float64, "str": str}[kind](value)
     return out
 
@@ -150,6 +155,16 @@ def decode_audio(data: bytes, channels: int, n_samples: int | None = None, *, wh
 
 
 # ----------------------------------------------------------------------------------------- folders
+def check_out(out: Path, *, what: str) -> None:
+    """Refuse an output folder that exists (unless empty) or is a symlink (the result would land elsewhere)."""
+    out = Path(out)
+    if out.is_symlink():
+        raise DatasetError(out, None, f"is a symlink; give the folder itself ({os.path.realpath(out)}) "
+                                      f"or a new path for the {what}")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise DatasetError(out, None, f"already exists; refusing to overwrite it with a {what}")
+
+
 @contextmanager
 def staged_folder(out: str | Path, *, what: str) -> Iterator[Path]:
     """Build a folder under a temporary name next to ``out`` and rename it into place at the end.
@@ -158,8 +173,7 @@ def staged_folder(out: str | Path, *, what: str) -> Iterator[Path]:
     so nothing half-written is ever left where a complete result is expected.
     """
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise DatasetError(out, None, f"already exists; refusing to overwrite it with a {what}")
+    check_out(out, what=what)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
     try:
@@ -175,17 +189,6 @@ def staged_folder(out: str | Path, *, what: str) -> Iterator[Path]:
         raise
 
 
-def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while True:
-            b = fh.read(chunk)
-            if not b:
-                break
-            h.update(b)
-    return h.hexdigest()
-
-
 def read_marker(folder: Path) -> dict:
     """The export's ``miccheck_export.json``; a clear error when the folder is not a complete export."""
     folder = Path(folder)
@@ -197,12 +200,16 @@ def read_marker(folder: Path) -> dict:
                 "run it again" if (folder / DATA_DIR).exists() else "no miccheck_export.json")
         raise DatasetError(folder, MARKER_NAME, f"not a complete MicCheck Hub export ({hint})")
     try:
-        meta = json.loads(marker.read_text())
-    except json.JSONDecodeError as exc:
-        raise DatasetError(marker, None, f"not valid JSON ({exc})") from None
+        meta = json.loads(marker.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError, OSError) as exc:
+        raise DatasetError(marker, None, f"not valid JSON ({exc})"[:200]) from None
+    if not isinstance(meta, dict):
+        raise DatasetError(marker, None, "not a JSON object")
     if meta.get("format") != EXPORT_FORMAT:
         raise DatasetError(marker, "format", f"expected {EXPORT_FORMAT!r}, found {meta.get('format')!r}")
-    if int(meta.get("format_version", -1)) > EXPORT_FORMAT_VERSION:
+    if not isinstance(meta.get("format_version"), int) or isinstance(meta.get("format_version"), bool):
+        raise DatasetError(marker, "format_version", f"expected an integer, found {meta.get('format_version')!r}")
+    if meta["format_version"] > EXPORT_FORMAT_VERSION:
         raise DatasetError(marker, "format_version",
                            f"export format {meta.get('format_version')} is newer than this library reads "
                            f"({EXPORT_FORMAT_VERSION}); upgrade miccheck")

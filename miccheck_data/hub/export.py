@@ -478,7 +478,7 @@ def export_hf(dataset, out: str | Path, *, license: str = "cc-by-4.0", pretty_na
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     if not ds.entries:
         raise DatasetError(ds.root, "episodes", "dataset has no episodes to export")
-    readers = [EpisodeReader(ds.episode_path(e)) for e in ds.entries]
+    readers = ds.checked_readers()
     try:
         cameras = sorted({c for ep in readers for c in ep.camera_names})
         any_robot = any(ep.has_robot for ep in readers)

@@ -11,21 +11,23 @@ built under a temporary name and renamed when complete.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import tempfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import h5py
 import numpy as np
 
+from .. import manifest as manifest_check
 from .. import schema
 from ..dataset import Dataset
-from ..errors import DatasetError, SchemaVersionError
+from ..errors import DatasetError, MicCheckError, SchemaVersionError
 from ..reader import check_version, decode_jpeg
 from ..writer import AudioSpec, CameraSpec, EpisodeWriter, RobotSpec
 from ._common import (
-    EPISODES_CONFIG, FRAMES_CONFIG, MARKER_NAME, SPLIT, attrs_from_json, camera_config, decode_audio,
-    looks_like_repo_id, read_marker, staged_folder, write_attrs,
+    DATA_DIR, EPISODES_CONFIG, FRAMES_CONFIG, MARKER_NAME, SPLIT, attrs_from_json, camera_config, decode_audio,
+    check_out, looks_like_repo_id, read_marker, sha256_file, staged_folder, write_attrs,
 )
 
 __all__ = ["import_hf", "resolve_source", "load_config", "episode_ranges"]
@@ -57,17 +59,51 @@ def resolve_source(source, *, revision: str | None = None, token: str | None = N
     return target
 
 
-def check_export(folder: Path) -> dict:
-    """The marker of a complete export whose schema this library reads (``SchemaVersionError`` otherwise)."""
+def _data_file(folder: Path, rel, where: str) -> Path:
+    """A data file the marker names: a relative path under ``data/``, no ``..``, no symlink, inside ``folder``."""
+    p = PurePosixPath(rel) if isinstance(rel, str) else None
+    if p is None or p.is_absolute() or ".." in p.parts or not p.parts or p.parts[0] != DATA_DIR:
+        raise DatasetError(folder / MARKER_NAME, where, f"data file path {rel!r} is not a relative path under {DATA_DIR}/")
+    path = folder / p
+    if path.is_symlink() or (path.exists() and not path.resolve().is_relative_to(folder.resolve())):
+        raise DatasetError(path, None, "data file is a symlink or lies outside the export; refusing it")
+    if not path.is_file():
+        raise DatasetError(folder, where, f"data file {rel} is missing")
+    return path
+
+
+def check_export(folder: Path, *, verify: bool = True) -> dict:
+    """The marker of a complete export whose schema this library reads (``SchemaVersionError`` otherwise).
+
+    Every data file the marker lists must lie under ``data/`` (no ``..``, no symlink) and, with ``verify``,
+    have the SHA-256 the marker recorded: a file changed after the export (or crafted) is refused by name.
+    """
     meta = read_marker(folder)
     try:
         check_version(folder / MARKER_NAME, meta.get("schema_version"))
     except SchemaVersionError as exc:
         raise SchemaVersionError(folder / MARKER_NAME, "schema_version", exc.problem) from None
-    for name, cfg in meta.get("configs", {}).items():
-        for f in cfg.get("files", []):
-            if not (folder / f["path"]).is_file():
-                raise DatasetError(folder, f"configs/{name}", f"data file {f['path']} is missing")
+    configs = meta.get("configs", {})
+    if not isinstance(configs, dict) or not all(isinstance(c, dict) and isinstance(c.get("files", []), list)
+                                                for c in configs.values()):
+        raise DatasetError(folder / MARKER_NAME, "configs", "expected an object of config -> {files: [...]}")
+    cameras = meta.get("cameras", [])
+    if not isinstance(cameras, list):
+        raise DatasetError(folder / MARKER_NAME, "cameras", "expected a list of camera names")
+    for c in cameras:
+        schema.check_stream_name(c, path=folder / MARKER_NAME, field="cameras")
+    for name, cfg in configs.items():
+        for k, f in enumerate(cfg.get("files", [])):
+            where = f"configs/{name}/files[{k}]"
+            if not isinstance(f, dict):
+                raise DatasetError(folder / MARKER_NAME, where, "expected an object {path, rows, bytes, sha256}")
+            path = _data_file(folder, f.get("path"), where)
+            if verify:
+                digest = sha256_file(path)
+                if digest != f.get("sha256"):
+                    raise DatasetError(path, "sha256", f"the file's SHA-256 {digest[:12]}... differs from the one the "
+                                                       f"marker recorded ({str(f.get('sha256'))[:12]}...): "
+                                                       "changed or damaged after the export")
     return meta
 
 
@@ -110,44 +146,109 @@ def _list2d(column, dtype) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------ import
-def _safe_file(file: str, episode_id: str) -> str:
-    p = Path(file or "")
-    if p.parent.as_posix() == schema.EPISODES_DIR and p.suffix == schema.EPISODE_SUFFIX and p.name == Path(p.name).name:
-        return p.as_posix()
-    return f"{schema.EPISODES_DIR}/{episode_id}{schema.EPISODE_SUFFIX}"
+def _positive(value, where: str, *, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise DatasetError(None, where, f"must be a {'non-negative' if allow_zero else 'positive'} number, found {value!r}")
+    return v
+
+
+def _episode_file(row: dict, where: str) -> tuple[str, str]:
+    """(episode id, ``episodes/<name>.h5``) of an export row, both checked against the schema's pattern
+    before any path is built from them."""
+    ep_id = schema.check_episode_id(row.get("episode_id"), field=f"{where}/episode_id")
+    file = row.get("file") or f"{schema.EPISODES_DIR}/{ep_id}{schema.EPISODE_SUFFIX}"
+    problem = manifest_check.file_problem(file)
+    if problem is not None:
+        raise DatasetError(None, f"{where}/file", problem)
+    return ep_id, file
+
+
+def _inside(root: Path, file: str, where: str) -> Path:
+    """``root/file`` after checking that it resolves into ``root/episodes`` and that nothing is there yet."""
+    ep_dir = (root / schema.EPISODES_DIR).resolve()
+    path = root / file
+    if path.resolve().parent != ep_dir or path.is_symlink():
+        raise DatasetError(None, f"{where}/file", f"{file!r} resolves outside the output folder; refusing it")
+    if path.exists() or path.with_name(path.name + schema.PARTIAL_SUFFIX).exists():
+        raise DatasetError(None, f"{where}/file", f"{file!r} is already written (two rows name the same file)")
+    return path
+
+
+def _labels(text, where: str) -> dict:
+    try:
+        labels = json.loads(text) if isinstance(text, str) else None
+    except json.JSONDecodeError as exc:
+        raise DatasetError(None, where, f"not valid JSON ({exc})") from None
+    if not isinstance(labels, dict) or not all(isinstance(v, str) for v in labels.values()):
+        raise DatasetError(None, where, "expected a JSON object of text labels (str -> str)")
+    return labels
+
+
+def _blocks(b, n_samples: int, where: str) -> list[tuple[int, int, int, int]]:
+    """The capture-block table of an export row, refused unless contiguous and covering every sample."""
+    try:
+        rows = [(int(f), int(t), int(n), int(fl)) for f, t, n, fl in
+                zip(b["first_sample"], b["host_time_ns"], b["n_samples"], b["flags"], strict=True)]
+    except (TypeError, ValueError, KeyError):
+        raise DatasetError(None, where, "capture-block table columns are missing or of unequal length") from None
+    expect = 0
+    for k, (first, _, n, _) in enumerate(rows):
+        if first != expect or n < 0:
+            raise DatasetError(None, where, f"block {k} starts at sample {first}, expected {expect} "
+                                            "(blocks overlap or skip samples)")
+        expect = first + n
+    if expect != n_samples:
+        raise DatasetError(None, where, f"blocks cover {expect} samples, the stream has {n_samples}")
+    return rows
 
 
 def _write_episode(root: Path, row: dict, frames, frame_range, cams: dict, cam_ranges: dict, where: str) -> Path:
-    ep_id = row["episode_id"]
-    path = root / _safe_file(row["file"], ep_id)
+    ep_id, file = _episode_file(row, where)
     root_attrs = attrs_from_json(row["attrs"], where=f"{where}/attrs")
-    audio_specs, audio_attrs = {}, {}
+    if str(root_attrs.get("episode_id", ep_id)) != ep_id:
+        raise DatasetError(None, f"{where}/attrs/episode_id",
+                           f"{str(root_attrs['episode_id'])!r} differs from the row's episode id {ep_id!r}"[:200])
+    labels = _labels(row["labels"], f"{where}/labels")
+    control_rate = _positive(row["control_rate_hz"], f"{where}/control_rate_hz")
+    audio_specs, audio_attrs, audio_blocks = {}, {}, {}
     for s in row["audio_streams"] or []:
-        ga = attrs_from_json(s["attrs"], where=f"{where}/audio_streams/{s['name']}")
-        audio_specs[s["name"]] = AudioSpec(int(s["sample_rate"]), int(s["channels"]))
-        audio_attrs[s["name"]] = ga
+        name = schema.check_stream_name(s["name"], field=f"{where}/audio_streams")
+        ga = attrs_from_json(s["attrs"], where=f"{where}/audio_streams/{name}")
+        rate = _positive(s["sample_rate"], f"{where}/audio_streams/{name}/sample_rate")
+        channels = _positive(s["channels"], f"{where}/audio_streams/{name}/channels")
+        n = _positive(s["n_samples"], f"{where}/audio_streams/{name}/n_samples", allow_zero=True)
+        audio_specs[name] = AudioSpec(int(rate), int(channels))
+        audio_attrs[name] = ga
+        audio_blocks[name] = _blocks(s["blocks"], int(n), f"{where}/audio_streams/{name}/blocks")
     cam_specs, cam_attrs = {}, {}
     for c in row["cameras"] or []:
-        ga = attrs_from_json(c["attrs"], where=f"{where}/cameras/{c['name']}")
-        cam_specs[c["name"]] = CameraSpec(int(c["width"]), int(c["height"]), float(c["fps"]), encoding=c["encoding"],
-                                          jpeg_quality=int(ga.get("jpeg_quality", 90)))
-        cam_attrs[c["name"]] = ga
+        name = schema.check_stream_name(c["name"], field=f"{where}/cameras")
+        ga = attrs_from_json(c["attrs"], where=f"{where}/cameras/{name}")
+        size = [int(_positive(c[k], f"{where}/cameras/{name}/{k}")) for k in ("width", "height")]
+        fps = _positive(c["fps"], f"{where}/cameras/{name}/fps", allow_zero=True)
+        cam_specs[name] = CameraSpec(size[0], size[1], fps, encoding=c["encoding"],
+                                     jpeg_quality=int(ga.get("jpeg_quality", 90)))
+        cam_attrs[name] = ga
+    path = _inside(root, file, where)  # only now is a path built, from checked parts
     robot = row["robot"]
     robot_spec = None
     if robot is not None:
         robot_spec = RobotSpec(joint_names=tuple(robot["joint_names"]), state_units=robot["state_units"],
                                action_names=tuple(robot["action_names"]), action_units=robot["action_units"])
     w = EpisodeWriter(path, episode_id=ep_id, task=row["task"], robot_type=row["robot_type"],
-                      control_rate_hz=float(row["control_rate_hz"]), labels=json.loads(row["labels"]),
+                      control_rate_hz=control_rate, labels=labels,
                       notes=row["notes"] or "", audio=audio_specs, cameras=cam_specs, robot=robot_spec,
                       flush_interval_s=3600.0, encoder_threads=1)
     try:
         for k, s in enumerate(row["audio_streams"] or []):
             data = (row["audio"] or {}).get("bytes") if k == 0 else s["data"]
             pcm = decode_audio(data, int(s["channels"]), int(s["n_samples"]), where=f"{where}/audio/{s['name']}")
-            b = s["blocks"]
-            for first, t, n, flags in zip(b["first_sample"], b["host_time_ns"], b["n_samples"], b["flags"]):
-                w.append_audio(s["name"], pcm[first:first + n], int(t), int(flags))
+            for first, t, n, flags in audio_blocks[s["name"]]:
+                w.append_audio(s["name"], pcm[first:first + n], t, flags)
         for c in row["cameras"] or []:
             name = c["name"]
             n = int(c["n_frames"])
@@ -199,6 +300,24 @@ def _write_episode(root: Path, row: dict, frames, frame_range, cams: dict, cam_r
     return path
 
 
+def _check_rows(episodes, folder: Path) -> None:
+    """Every row's episode id and file name checked (pattern, one component, no duplicates) up front."""
+    tbl = episodes.with_format("arrow")[:]
+    ids = tbl.column("episode_id").to_pylist() if "episode_id" in tbl.column_names else []
+    files = tbl.column("file").to_pylist() if "file" in tbl.column_names else [None] * len(ids)
+    seen_ids, seen_files = {}, {}
+    for i, (ep_id, file) in enumerate(zip(ids, files)):
+        where = f"configs/{EPISODES_CONFIG}[{i}]"
+        try:
+            ep_id, file = _episode_file({"episode_id": ep_id, "file": file}, where)
+        except MicCheckError as exc:
+            raise DatasetError(folder, exc.field, exc.problem) from None
+        for key, seen, what in ((ep_id, seen_ids, "episode id"), (file, seen_files, "file")):
+            if key in seen:
+                raise DatasetError(folder, where, f"{what} {key!r} is also row {seen[key]}")
+            seen[key] = i
+
+
 def import_hf(source, out: str | Path, *, revision: str | None = None, token: str | None = None,
               endpoint: str | None = None, cache_dir=None, progress: bool = True) -> Dataset:
     """Rebuild the MicCheck dataset in ``source`` (an export folder or a Hub repo id) at ``out``.
@@ -210,8 +329,7 @@ def import_hf(source, out: str | Path, *, revision: str | None = None, token: st
     from tqdm.auto import tqdm
 
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):  # before any download
-        raise DatasetError(out, None, "already exists; refusing to overwrite it with an imported dataset")
+    check_out(out, what="imported dataset")  # before any download
     downloaded = not Path(str(source)).exists()
     folder = resolve_source(source, revision=revision, token=token, endpoint=endpoint)
     try:
@@ -230,8 +348,14 @@ def import_hf(source, out: str | Path, *, revision: str | None = None, token: st
                                f"{episodes.num_rows} episode rows, the marker says {meta.get('episodes')}")
         frame_ranges = episode_ranges(frames, where=f"configs/{FRAMES_CONFIG}") if frames is not None else {}
         cam_ranges = {c: episode_ranges(d, where=f"configs/{camera_config(c)}") for c, d in cams.items()}
+        dmeta = meta.get("dataset")
+        if not isinstance(dmeta, dict) or not isinstance(dmeta.get("name"), str) \
+                or not isinstance(dmeta.get("splits", {}), dict) \
+                or not isinstance(dmeta.get("created_utc") or "", str):
+            raise DatasetError(folder / MARKER_NAME, "dataset", "expected {name: str, splits: {...}, created_utc: str}")
+        _check_rows(episodes, folder)  # every id and file name, before anything is created
         with staged_folder(out, what="imported dataset") as root:
-            ds = Dataset.create(root, name=meta["dataset"]["name"])
+            ds = Dataset.create(root, name=dmeta["name"])
             paths = []
             for i in tqdm(range(episodes.num_rows), desc="import hf", unit="episode", disable=not progress):
                 row = episodes[i]
@@ -243,13 +367,19 @@ def import_hf(source, out: str | Path, *, revision: str | None = None, token: st
                 if row["robot"] is not None and frames is None:
                     raise DatasetError(folder, f"configs/{FRAMES_CONFIG}",
                                        f"missing, but episode {row['episode_id']} has a robot stream")
-                paths.append(_write_episode(root, row, frames, frame_ranges.get(int(row["episode_index"]), (0, 0)),
-                                            cams, cam_ranges, where))
+                try:
+                    paths.append(_write_episode(root, row, frames, frame_ranges.get(int(row["episode_index"]), (0, 0)),
+                                                cams, cam_ranges, where))
+                except MicCheckError as exc:
+                    raise type(exc)(exc.path or folder, exc.field, exc.problem) from None
+                except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+                    raise DatasetError(folder, where, f"malformed episode row ({type(exc).__name__}: {exc})"[:300]) from None
             ds.add_episodes(paths)
             with ds._locked() as m:
-                m["splits"] = {k: list(v) for k, v in meta["dataset"].get("splits", {}).items()}
-                if meta["dataset"].get("created_utc"):
-                    m["created_utc"] = meta["dataset"]["created_utc"]
+                m["splits"] = {k: list(v) if isinstance(v, list) else v for k, v in dmeta.get("splits", {}).items()}
+                if dmeta.get("created_utc"):
+                    m["created_utc"] = dmeta["created_utc"]
+            Dataset.open(root)  # the finished manifest is checked before the folder becomes OUT
         return Dataset.open(out)
     finally:
         if downloaded:

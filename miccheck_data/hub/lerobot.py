@@ -276,7 +276,7 @@ def export_lerobot(dataset, out: str | Path, *, chunks_size: int = DEFAULT_CHUNK
     from tqdm.auto import tqdm
 
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
-    all_readers = [EpisodeReader(ds.episode_path(e)) for e in ds.entries]
+    all_readers = ds.checked_readers()
     try:
         readers = [ep for ep in all_readers if ep.has_robot and len(ep.robot) > 0]
         skipped = [ep.episode_id for ep in all_readers if ep not in readers]
