@@ -23,6 +23,7 @@ def _print_json(obj) -> None:
 def cmd_info(args) -> int:
     from .dataset import Dataset
     from .reader import EpisodeReader
+    from .text import printable as p
 
     path = Path(args.path)
     if path.is_dir():
@@ -30,44 +31,48 @@ def cmd_info(args) -> int:
     else:
         info = EpisodeReader(path, allow_partial=path.name.endswith(".partial")).summary()
     if args.json:
-        _print_json(info)
+        _print_json(info)  # JSON escapes control characters itself
         return 0
+    # Labels, names and tasks are shown through `printable`: a newline or a terminal control sequence in a
+    # label must not forge a line of output (such as "miccheck: valid").
     if "episodes" in info and isinstance(info["episodes"], int):
-        print(f"dataset {info['name']} (schema {info['schema_version']}): {info['episodes']} episodes, "
+        print(f"dataset {p(info['name'])} (schema {p(info['schema_version'])}): {info['episodes']} episodes, "
               f"{info['duration_s']:.1f} s, {info['recovered']} recovered")
         for key, counts in sorted(info["labels"].items()):
-            print(f"  label {key}: " + ", ".join(f"{v or '-'} x{n}" for v, n in sorted(counts.items())))
+            print(f"  label {p(key)}: " + ", ".join(f"{p(v) or '-'} x{n}" for v, n in sorted(counts.items())))
         for name, n in info["splits"].items():
-            print(f"  split {name}: {n} episodes")
+            print(f"  split {p(name)}: {n} episodes")
         return 0
-    print(f"episode {info['episode_id']} (schema {info['schema_version']}) {info['path']}")
-    print(f"  task {info['task']!r}, robot {info['robot_type']}, {info['duration_s']:.3f} s, "
+    print(f"episode {p(info['episode_id'])} (schema {p(info['schema_version'])}) {p(info['path'])}")
+    print(f"  task {info['task']!r}, robot {p(info['robot_type'])}, {info['duration_s']:.3f} s, "
           f"control {info['control_rate_hz']} Hz, success {info['success']}, recovered {info['recovered']}")
-    print("  labels " + ", ".join(f"{k}={v}" for k, v in sorted(info["labels"].items())))
+    print("  labels " + ", ".join(f"{p(k)}={p(v)}" for k, v in sorted(info["labels"].items())))
     for name, a in info["audio"].items():
-        print(f"  audio {name}: {a['samples']} samples x{a['channels']} @ {a['sample_rate']} Hz "
+        print(f"  audio {p(name)}: {a['samples']} samples x{a['channels']} @ {a['sample_rate']} Hz "
               f"({a['duration_s']:.3f} s), {a['blocks']} blocks, {a['gaps']} gaps ({a['overflows']} overflows)")
     for name, c in info["cameras"].items():
-        print(f"  camera {name}: {c['frames']} frames {c['width']}x{c['height']} {c['encoding']}, "
+        print(f"  camera {p(name)}: {c['frames']} frames {c['width']}x{c['height']} {p(c['encoding'])}, "
               f"nominal {c['nominal_fps']} fps, measured {c['measured_fps']} fps")
     if "robot" in info:
         r = info["robot"]
-        print(f"  robot: {r['frames']} frames, {len(r['joints'])} joints ({r['state_units']}), "
+        print(f"  robot: {r['frames']} frames, {len(r['joints'])} joints ({p(r['state_units'])}), "
               f"measured {r['measured_rate_hz']} Hz")
     if info["events"]:
-        print("  events " + ", ".join(f"{k} x{n}" for k, n in sorted(info["events"].items())))
+        print("  events " + ", ".join(f"{p(k)} x{n}" for k, n in sorted(info["events"].items())))
     return 0
 
 
 def cmd_validate(args) -> int:
     from .validate import validate_path
 
+    from .text import printable
+
     problems = validate_path(args.path, decode_frames=not args.quick)
     if args.json:
         _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems]})
     else:
         for p in problems:
-            print(p)
+            print(printable(p))  # a file or label named "x\nmiccheck: valid" must not forge a line
         if not problems:
             print(f"{args.path}: valid")
     return 1 if problems else 0

@@ -44,6 +44,7 @@ from .. import schema
 from ..dataset import Dataset
 from ..errors import DatasetError, MicCheckError
 from ..reader import EpisodeReader
+from ..text import markdown_text as md
 from ..writer import _library_version
 from ._common import (
     CARD_NAME, DATA_DIR, EPISODES_CONFIG, EXPORT_FORMAT, EXPORT_FORMAT_VERSION, FRAMES_CONFIG, MARKER_NAME, SPLIT,
@@ -390,19 +391,19 @@ def _card(ds: Dataset, meta: dict, feats: dict, rows: dict, license: str, pretty
             if v:
                 counts[v] = counts.get(v, 0) + 1
         if counts:
-            label_lines.append(f"- `{key}`: " + ", ".join(f"{v} x{n}" for v, n in sorted(counts.items())))
+            label_lines.append(f"- `{key}`: " + ", ".join(f"{md(v)} x{n}" for v, n in sorted(counts.items())))
     cams = sorted({c for e in entries for c in e.get("cameras", {})})
     mics = sorted({m for e in entries for m in e.get("audio", {})})
     n_robot = sum(1 for e in entries if e.get("robot_frames"))
     config_rows = "\n".join(f"| `{name}` | {rows[name]} | {_CONFIG_TEXT.get(name, _CONFIG_TEXT['camera']).format(name=name)} |"
                             for name in feats)
     body = _CARD_BODY.format(
-        name=pretty_name or ds.name, n=len(entries), duration=duration, n_robot=n_robot,
-        cams=", ".join(f"`{c}`" for c in cams) or "none", mics=", ".join(f"`{m}`" for m in mics) or "none",
+        name=md(pretty_name or ds.name), n=len(entries), duration=duration, n_robot=n_robot,
+        cams=", ".join(md(c) for c in cams) or "none", mics=", ".join(md(m) for m in mics) or "none",
         labels="\n".join(label_lines) or "- (no object/interaction/condition labels)",
-        splits=", ".join(f"`{k}` ({len(v)} episodes)" for k, v in ds.manifest["splits"].items()) or "none",
+        splits=", ".join(f"{md(k)} ({len(v)} episodes)" for k, v in ds.manifest["splits"].items()) or "none",
         schema=meta["schema_version"], config_rows=config_rows, tag=schema_tag(meta["schema_version"]),
-        first_config=next(iter(feats)), license=license,
+        first_config=next(iter(feats)), license=md(license),
     )
     return f"---\n{card_data.to_yaml()}\n---\n{body}"
 

@@ -107,15 +107,27 @@ def check_export(folder: Path, *, verify: bool = True) -> dict:
     return meta
 
 
-def load_config(folder: Path, config: str, meta: dict | None = None, *, cache_dir=None, streaming: bool = False):
-    """``datasets.load_dataset(folder, config, split="train")`` with MicCheck errors."""
+def load_config(folder: Path, config: str, meta: dict | None = None, *, cache_dir=None, streaming: bool = False,
+                exact: bool = False):
+    """``datasets.load_dataset(folder, config, split="train")`` with MicCheck errors.
+
+    ``exact`` (what ``import hf`` uses, after ``check_export`` verified every file's SHA-256) reads just the
+    data files the marker lists and rebuilds the ``datasets`` cache from them: the cache is keyed by a
+    fingerprint that does not see every change of a file's bytes, and a stale cache would hand the
+    importer rows other than the verified ones.
+    """
     import datasets
 
     if meta is not None and config not in meta.get("configs", {}):
         raise DatasetError(folder, f"configs/{config}", "the export has no such config "
                            f"(it has {', '.join(sorted(meta.get('configs', {}))) or 'none'})")
+    kwargs = {}
+    if exact and meta is not None:
+        kwargs = {"data_files": {SPLIT: [f["path"] for f in meta["configs"][config].get("files", [])]},
+                  "download_mode": datasets.DownloadMode.FORCE_REDOWNLOAD}
     try:
-        return datasets.load_dataset(str(folder), config, split=SPLIT, cache_dir=cache_dir, streaming=streaming)
+        return datasets.load_dataset(str(folder), config, split=SPLIT, cache_dir=cache_dir, streaming=streaming,
+                                     **kwargs)
     except ValueError as exc:
         raise DatasetError(folder, f"configs/{config}", f"cannot load config ({exc})") from None
 
@@ -339,9 +351,10 @@ def import_hf(source, out: str | Path, *, revision: str | None = None, token: st
             if downloaded:  # name the repo, not the temporary download folder
                 raise type(exc)(f"{source}" + (f"@{revision}" if revision else ""), exc.field, exc.problem) from None
             raise
-        episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir)
-        frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir) if meta.get("has_robot") else None
-        cams = {c: load_config(folder, camera_config(c), meta, cache_dir=cache_dir)
+        episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir, exact=True)
+        frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir, exact=True) \
+            if meta.get("has_robot") else None
+        cams = {c: load_config(folder, camera_config(c), meta, cache_dir=cache_dir, exact=True)
                 for c in meta.get("cameras", []) if camera_config(c) in meta.get("configs", {})}
         if episodes.num_rows != meta.get("episodes"):
             raise DatasetError(folder, f"configs/{EPISODES_CONFIG}",
@@ -379,7 +392,10 @@ def import_hf(source, out: str | Path, *, revision: str | None = None, token: st
                 m["splits"] = {k: list(v) if isinstance(v, list) else v for k, v in dmeta.get("splits", {}).items()}
                 if dmeta.get("created_utc"):
                     m["created_utc"] = dmeta["created_utc"]
-            Dataset.open(root)  # the finished manifest is checked before the folder becomes OUT
+            try:
+                Dataset.open(root)  # the finished manifest is checked before the folder becomes OUT
+            except MicCheckError as exc:
+                raise DatasetError(folder / MARKER_NAME, f"dataset/{exc.field}", exc.problem) from None
         return Dataset.open(out)
     finally:
         if downloaded:
