@@ -196,6 +196,11 @@ class Dataset:
     @staticmethod
     def _entry(ep: EpisodeReader, path: Path) -> dict:
         """The manifest entry of a closed episode file, with its ``size`` (bytes) and ``sha256``."""
+        return {**Dataset._entry_fields(ep, path), **manifest_check.file_record(path)}
+
+    @staticmethod
+    def _entry_fields(ep: EpisodeReader, path: Path) -> dict:
+        """What a manifest entry says about an episode, read from the open file (no checksum)."""
         return {
             "episode_id": ep.episode_id,
             "file": f"{schema.EPISODES_DIR}/{path.name}",
@@ -208,7 +213,6 @@ class Dataset:
             "audio": {n: {"samples": ep.audio(n).n_samples, "sample_rate": ep.audio(n).sample_rate}
                       for n in ep.audio_names},
             "cameras": {n: {"frames": len(ep.camera(n))} for n in ep.camera_names},
-            **manifest_check.file_record(path),
         }
 
     def reader(self, index_or_id: int | str) -> EpisodeReader:
@@ -221,14 +225,14 @@ class Dataset:
 
     def checked_readers(self) -> list[EpisodeReader]:
         """A reader for every entry (the caller closes them), each file checked against its entry (episode
-        id, labels, duration; ``DatasetError`` for a swapped file, a symlink or a path outside
-        ``episodes/``). On any error the readers already opened are closed."""
+        id, labels, duration, stream sizes; ``DatasetError`` for a swapped file, a symlink or a path
+        outside ``episodes/``). On any error the readers already opened are closed."""
         readers: list[EpisodeReader] = []
         try:
             for e in self.entries:
                 path = self.episode_path(e)
                 readers.append(EpisodeReader(path))
-                manifest_check.check_entry(e, path, readers[-1], content=False)
+                manifest_check.check_entry(e, path, self._entry_fields(readers[-1], path), content=False)
         except BaseException:
             for ep in readers:
                 ep.close()

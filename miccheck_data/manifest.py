@@ -280,10 +280,14 @@ def episode_file(root: str | Path, file, *, field: str = "file") -> Path:
     return path
 
 
-def entry_problems(entry: dict, path: Path, ep=None, *, content: bool = True) -> list[tuple[str, str]]:
-    """How an entry disagrees with the file it names: with ``content`` the recorded ``size`` and
-    ``sha256`` (skipped for entries that predate them), with an open reader ``ep`` the episode id, labels
-    and duration. [] when they agree."""
+def entry_problems(entry: dict, path: Path, expected: dict | None = None, *,
+                   content: bool = True) -> list[tuple[str, str]]:
+    """How an entry disagrees with the file it names, as ``(field, problem)``.
+
+    With ``content``: the recorded ``size`` and ``sha256`` (skipped for entries that predate them).
+    With ``expected`` (the entry built afresh from the file, ``Dataset._entry_fields``): every field the
+    entry has (episode id, labels, duration within 10 us, task, stream sizes, ...). [] when they agree.
+    """
     out = []
     if content and _is_int(entry.get("size")) and entry["size"] != (size := path.stat().st_size):
         out.append(("size", f"file has {size} bytes, the manifest recorded {entry['size']} "
@@ -293,21 +297,22 @@ def entry_problems(entry: dict, path: Path, ep=None, *, content: bool = True) ->
         if digest != entry["sha256"]:
             out.append(("sha256", f"file's SHA-256 is {digest[:12]}..., the manifest recorded "
                                   f"{entry['sha256'][:12]}... (replaced, damaged or changed since it was registered)"))
-    if ep is not None:
-        if ep.episode_id != entry.get("episode_id"):
-            out.append(("episode_id", f"the file is episode {ep.episode_id!r}, the manifest says "
-                                      f"{entry.get('episode_id')!r}"))
-        if ep.labels != entry.get("labels"):
-            out.append(("labels", f"the file's labels {ep.labels} differ from the manifest's {entry.get('labels')}"[:300]))
-        d = entry.get("duration_s")
-        if _is_number(d) and abs(round(ep.duration_s, 6) - d) > 1e-5:
-            out.append(("duration_s", f"the file lasts {ep.duration_s:.6f} s, the manifest says {d}"))
+    for key, want in (expected or {}).items():
+        if key in ("file", "size", "sha256") or key not in entry:
+            continue
+        have = entry[key]
+        if key == "duration_s":
+            same = _is_number(have) and abs(have - want) <= 1e-5
+        else:
+            same = have == want and type(have) is type(want)
+        if not same:
+            out.append((key, f"the file says {want!r}, the manifest says {have!r}"[:300]))
     return out
 
 
-def check_entry(entry: dict, path: Path, ep=None, *, content: bool = True) -> None:
+def check_entry(entry: dict, path: Path, expected: dict | None = None, *, content: bool = True) -> None:
     """Raise ``DatasetError`` for the first way ``entry`` disagrees with its file (see ``entry_problems``)."""
-    problems = entry_problems(entry, path, ep, content=content)
+    problems = entry_problems(entry, path, expected, content=content)
     if problems:
         field, problem = problems[0]
         raise DatasetError(path, f"manifest {field}", problem)

@@ -300,6 +300,7 @@ def validate_dataset(root: str | Path, *, decode_frames: bool = True) -> list[Pr
     entries that disagree with their file (id, labels, duration, recorded size and SHA-256), and
     unlisted or unfinished files in ``episodes/``. Files are compared by resolved path."""
     from . import manifest as mf
+    from .dataset import Dataset
     from .reader import EpisodeReader
 
     root = Path(root)
@@ -339,8 +340,9 @@ def validate_dataset(root: str | Path, *, decode_frames: bool = True) -> list[Pr
         try:
             if not own and typed:
                 ep = EpisodeReader(p)
+            expected = Dataset._entry_fields(ep, p) if ep is not None else None
             problems += [Problem(str(p), f"manifest {field}", problem)
-                         for field, problem in mf.entry_problems(e, p, ep)]
+                         for field, problem in mf.entry_problems(e, p, expected)]
         except Exception as exc:  # a file validate_episode passed but the reader refuses, or unreadable bytes
             problems.append(Problem(str(p), "file", f"cannot compare with its manifest entry ({_short(exc)})"))
         finally:
