@@ -11,7 +11,9 @@ import re
 
 __all__ = ["printable", "markdown_text"]
 
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~>])")
+# Markdown punctuation that acts inside a line (emphasis, code, links, tables, strikethrough). Line-start
+# syntax (#, -, +, 1.) cannot occur: newlines are escaped, so the text never starts a line of the card.
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]|~])")
 
 
 def printable(value) -> str:
