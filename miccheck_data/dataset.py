@@ -182,6 +182,26 @@ class Dataset:
                     m["stats"][key] = (RunningStats.from_json(old).merge(s) if old else s).to_json()
         return entries
 
+    def refresh_entries(self, episode_ids=None) -> list[dict]:
+        """Record the entries of ``episode_ids`` (default: all) afresh from their files: size, SHA-256,
+        duration, labels, stream sizes. For files changed in place on purpose (``miccheck migrate``);
+        the statistics are kept (a migration does not change samples). Returns the new entries."""
+        wanted = None if episode_ids is None else set(episode_ids)
+        out = []
+        with self._locked() as m:
+            for i, e in enumerate(m["episodes"]):
+                if wanted is not None and e["episode_id"] not in wanted:
+                    continue
+                path = self.episode_path(e)
+                with EpisodeReader(path) as ep:
+                    fresh = self._entry(ep, path)
+                if fresh["episode_id"] != e["episode_id"]:
+                    raise DatasetError(path, "episode_id", f"the file is episode {fresh['episode_id']!r}, "
+                                                           f"its entry says {e['episode_id']!r}; not refreshing it")
+                m["episodes"][i] = fresh
+                out.append(fresh)
+        return out
+
     @contextmanager
     def deferred(self):
         """Register episodes closed inside this block in one manifest update at its end."""

@@ -325,6 +325,19 @@ def test_every_manifest_problem_is_listed(base, tmp_path):
         Dataset.open(root)
 
 
+def test_file_changed_in_place_shows_until_refreshed(base, tmp_path):
+    import h5py
+
+    root = _make(base, tmp_path, lambda root: None)
+    with h5py.File(root / "episodes" / "ep_000001.h5", "r+") as f:  # like a migration: same episode, new bytes
+        f.attrs["notes"] = "migrated"
+    assert [p.field for p in validate_path(root)] in (["manifest size"], ["manifest sha256"])
+    ds = Dataset.open(root)
+    (fresh,) = ds.refresh_entries(["ep_000001"])
+    assert fresh["size"] == (root / "episodes" / "ep_000001.h5").stat().st_size
+    assert validate_path(root) == [] and Dataset.open(root).entries[1] == fresh
+
+
 def test_manifest_mode_follows_the_umask(tmp_path):
     old = os.umask(0o022)
     try:
