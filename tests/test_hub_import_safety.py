@@ -21,7 +21,13 @@ from miccheck_data import Dataset, MicCheckError
 from miccheck_data.hub.export import export_hf
 from miccheck_data.hub.importer import import_hf
 
+from _hub_standin import HubStandin, isolate_hf
 from conftest import write_episode
+
+
+@pytest.fixture(autouse=True)
+def _isolated(monkeypatch, tmp_path_factory):
+    isolate_hf(monkeypatch, tmp_path_factory.mktemp("hf"))  # caches in a folder of their own, outside the snapshot
 
 
 @pytest.fixture(scope="module")
@@ -213,3 +219,21 @@ def test_clean_export_still_imports_and_validates(export, scratch):
     ds = import_hf(export, scratch / "out", progress=False)
     assert len(ds) == 2 and validate_path(ds.root) == []
     assert all({"size", "sha256"} <= set(e) for e in ds.entries)
+
+
+def test_crafted_repo_on_the_hub_writes_nothing_outside_out(export, scratch):
+    from huggingface_hub import HfApi
+
+    mutate, _ = _cases(scratch)["deep climb to a chosen place"]
+    src = craft(export, scratch / "crafted", mutate)
+    with HubStandin(scratch / "hub") as hub:
+        api = HfApi(endpoint=hub.url, token="hf_test_token")
+        api.create_repo("evil/ds", repo_type="dataset")
+        api.upload_folder(folder_path=str(src), repo_id="evil/ds", repo_type="dataset")
+        out = scratch / "a" / "b" / "c" / "out"
+        before = {k: v for k, v in snapshot(scratch).items() if not k.startswith("hub")}
+        with pytest.raises(MicCheckError, match="not a valid episode id") as err:
+            import_hf("evil/ds", out, endpoint=hub.url, token="hf_test_token", progress=False)
+        assert str(err.value).startswith("evil/ds")  # names the repo, not a temporary download folder
+        after = {k: v for k, v in snapshot(scratch).items() if not k.startswith("hub")}
+    assert after == before and not (scratch / "escB.h5").exists() and not out.exists()

@@ -10,23 +10,21 @@ built under a temporary name and renamed when complete.
 """
 from __future__ import annotations
 
-import json
-import math
 import shutil
 import tempfile
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 import h5py
 import numpy as np
 
-from .. import manifest as manifest_check
 from .. import schema
 from ..dataset import Dataset
 from ..errors import DatasetError, MicCheckError, SchemaVersionError
 from ..reader import check_version, decode_jpeg
+from .rowchecks import blocks, check_rows, data_file, episode_file, inside, labels as parse_labels, positive
 from ..writer import AudioSpec, CameraSpec, EpisodeWriter, RobotSpec
 from ._common import (
-    DATA_DIR, EPISODES_CONFIG, FRAMES_CONFIG, MARKER_NAME, SPLIT, attrs_from_json, camera_config, decode_audio,
+    EPISODES_CONFIG, FRAMES_CONFIG, MARKER_NAME, SPLIT, attrs_from_json, camera_config, decode_audio,
     check_out, looks_like_repo_id, read_marker, sha256_file, staged_folder, write_attrs,
 )
 
@@ -59,19 +57,6 @@ def resolve_source(source, *, revision: str | None = None, token: str | None = N
     return target
 
 
-def _data_file(folder: Path, rel, where: str) -> Path:
-    """A data file the marker names: a relative path under ``data/``, no ``..``, no symlink, inside ``folder``."""
-    p = PurePosixPath(rel) if isinstance(rel, str) else None
-    if p is None or p.is_absolute() or ".." in p.parts or not p.parts or p.parts[0] != DATA_DIR:
-        raise DatasetError(folder / MARKER_NAME, where, f"data file path {rel!r} is not a relative path under {DATA_DIR}/")
-    path = folder / p
-    if path.is_symlink() or (path.exists() and not path.resolve().is_relative_to(folder.resolve())):
-        raise DatasetError(path, None, "data file is a symlink or lies outside the export; refusing it")
-    if not path.is_file():
-        raise DatasetError(folder, where, f"data file {rel} is missing")
-    return path
-
-
 def check_export(folder: Path, *, verify: bool = True) -> dict:
     """The marker of a complete export whose schema this library reads (``SchemaVersionError`` otherwise).
 
@@ -97,7 +82,7 @@ def check_export(folder: Path, *, verify: bool = True) -> dict:
             where = f"configs/{name}/files[{k}]"
             if not isinstance(f, dict):
                 raise DatasetError(folder / MARKER_NAME, where, "expected an object {path, rows, bytes, sha256}")
-            path = _data_file(folder, f.get("path"), where)
+            path = data_file(folder, f.get("path"), where)
             if verify:
                 digest = sha256_file(path)
                 if digest != f.get("sha256"):
@@ -158,94 +143,34 @@ def _list2d(column, dtype) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------ import
-def _positive(value, where: str, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise DatasetError(None, where, f"must be a {'non-negative' if allow_zero else 'positive'} number, found {value!r}")
-    return v
-
-
-def _episode_file(row: dict, where: str) -> tuple[str, str]:
-    """(episode id, ``episodes/<name>.h5``) of an export row, both checked against the schema's pattern
-    before any path is built from them."""
-    ep_id = schema.check_episode_id(row.get("episode_id"), field=f"{where}/episode_id")
-    file = row.get("file") or f"{schema.EPISODES_DIR}/{ep_id}{schema.EPISODE_SUFFIX}"
-    problem = manifest_check.file_problem(file)
-    if problem is not None:
-        raise DatasetError(None, f"{where}/file", problem)
-    return ep_id, file
-
-
-def _inside(root: Path, file: str, where: str) -> Path:
-    """``root/file`` after checking that it resolves into ``root/episodes`` and that nothing is there yet."""
-    ep_dir = (root / schema.EPISODES_DIR).resolve()
-    path = root / file
-    if path.resolve().parent != ep_dir or path.is_symlink():
-        raise DatasetError(None, f"{where}/file", f"{file!r} resolves outside the output folder; refusing it")
-    if path.exists() or path.with_name(path.name + schema.PARTIAL_SUFFIX).exists():
-        raise DatasetError(None, f"{where}/file", f"{file!r} is already written (two rows name the same file)")
-    return path
-
-
-def _labels(text, where: str) -> dict:
-    try:
-        labels = json.loads(text) if isinstance(text, str) else None
-    except json.JSONDecodeError as exc:
-        raise DatasetError(None, where, f"not valid JSON ({exc})") from None
-    if not isinstance(labels, dict) or not all(isinstance(v, str) for v in labels.values()):
-        raise DatasetError(None, where, "expected a JSON object of text labels (str -> str)")
-    return labels
-
-
-def _blocks(b, n_samples: int, where: str) -> list[tuple[int, int, int, int]]:
-    """The capture-block table of an export row, refused unless contiguous and covering every sample."""
-    try:
-        rows = [(int(f), int(t), int(n), int(fl)) for f, t, n, fl in
-                zip(b["first_sample"], b["host_time_ns"], b["n_samples"], b["flags"], strict=True)]
-    except (TypeError, ValueError, KeyError):
-        raise DatasetError(None, where, "capture-block table columns are missing or of unequal length") from None
-    expect = 0
-    for k, (first, _, n, _) in enumerate(rows):
-        if first != expect or n < 0:
-            raise DatasetError(None, where, f"block {k} starts at sample {first}, expected {expect} "
-                                            "(blocks overlap or skip samples)")
-        expect = first + n
-    if expect != n_samples:
-        raise DatasetError(None, where, f"blocks cover {expect} samples, the stream has {n_samples}")
-    return rows
-
-
 def _write_episode(root: Path, row: dict, frames, frame_range, cams: dict, cam_ranges: dict, where: str) -> Path:
-    ep_id, file = _episode_file(row, where)
+    ep_id, file = episode_file(row, where)
     root_attrs = attrs_from_json(row["attrs"], where=f"{where}/attrs")
     if str(root_attrs.get("episode_id", ep_id)) != ep_id:
         raise DatasetError(None, f"{where}/attrs/episode_id",
                            f"{str(root_attrs['episode_id'])!r} differs from the row's episode id {ep_id!r}"[:200])
-    labels = _labels(row["labels"], f"{where}/labels")
-    control_rate = _positive(row["control_rate_hz"], f"{where}/control_rate_hz")
+    labels = parse_labels(row["labels"], f"{where}/labels")
+    control_rate = positive(row["control_rate_hz"], f"{where}/control_rate_hz")
     audio_specs, audio_attrs, audio_blocks = {}, {}, {}
     for s in row["audio_streams"] or []:
         name = schema.check_stream_name(s["name"], field=f"{where}/audio_streams")
         ga = attrs_from_json(s["attrs"], where=f"{where}/audio_streams/{name}")
-        rate = _positive(s["sample_rate"], f"{where}/audio_streams/{name}/sample_rate")
-        channels = _positive(s["channels"], f"{where}/audio_streams/{name}/channels")
-        n = _positive(s["n_samples"], f"{where}/audio_streams/{name}/n_samples", allow_zero=True)
+        rate = positive(s["sample_rate"], f"{where}/audio_streams/{name}/sample_rate")
+        channels = positive(s["channels"], f"{where}/audio_streams/{name}/channels")
+        n = positive(s["n_samples"], f"{where}/audio_streams/{name}/n_samples", allow_zero=True)
         audio_specs[name] = AudioSpec(int(rate), int(channels))
         audio_attrs[name] = ga
-        audio_blocks[name] = _blocks(s["blocks"], int(n), f"{where}/audio_streams/{name}/blocks")
+        audio_blocks[name] = blocks(s["blocks"], int(n), f"{where}/audio_streams/{name}/blocks")
     cam_specs, cam_attrs = {}, {}
     for c in row["cameras"] or []:
         name = schema.check_stream_name(c["name"], field=f"{where}/cameras")
         ga = attrs_from_json(c["attrs"], where=f"{where}/cameras/{name}")
-        size = [int(_positive(c[k], f"{where}/cameras/{name}/{k}")) for k in ("width", "height")]
-        fps = _positive(c["fps"], f"{where}/cameras/{name}/fps", allow_zero=True)
+        size = [int(positive(c[k], f"{where}/cameras/{name}/{k}")) for k in ("width", "height")]
+        fps = positive(c["fps"], f"{where}/cameras/{name}/fps", allow_zero=True)
         cam_specs[name] = CameraSpec(size[0], size[1], fps, encoding=c["encoding"],
                                      jpeg_quality=int(ga.get("jpeg_quality", 90)))
         cam_attrs[name] = ga
-    path = _inside(root, file, where)  # only now is a path built, from checked parts
+    path = inside(root, file, where)  # only now is a path built, from checked parts
     robot = row["robot"]
     robot_spec = None
     if robot is not None:
@@ -312,91 +237,79 @@ def _write_episode(root: Path, row: dict, frames, frame_range, cams: dict, cam_r
     return path
 
 
-def _check_rows(episodes, folder: Path) -> None:
-    """Every row's episode id and file name checked (pattern, one component, no duplicates) up front."""
-    tbl = episodes.with_format("arrow")[:]
-    ids = tbl.column("episode_id").to_pylist() if "episode_id" in tbl.column_names else []
-    files = tbl.column("file").to_pylist() if "file" in tbl.column_names else [None] * len(ids)
-    seen_ids, seen_files = {}, {}
-    for i, (ep_id, file) in enumerate(zip(ids, files)):
-        where = f"configs/{EPISODES_CONFIG}[{i}]"
-        try:
-            ep_id, file = _episode_file({"episode_id": ep_id, "file": file}, where)
-        except MicCheckError as exc:
-            raise DatasetError(folder, exc.field, exc.problem) from None
-        for key, seen, what in ((ep_id, seen_ids, "episode id"), (file, seen_files, "file")):
-            if key in seen:
-                raise DatasetError(folder, where, f"{what} {key!r} is also row {seen[key]}")
-            seen[key] = i
-
-
 def import_hf(source, out: str | Path, *, revision: str | None = None, token: str | None = None,
               endpoint: str | None = None, cache_dir=None, progress: bool = True) -> Dataset:
     """Rebuild the MicCheck dataset in ``source`` (an export folder or a Hub repo id) at ``out``.
 
     Raises ``DatasetError`` for a folder that is not a complete MicCheck export (no marker: an
     interrupted export or upload), a missing config or data file, or rows that do not add up;
-    ``SchemaVersionError`` for an export of a schema this library cannot read.
+    ``SchemaVersionError`` for an export of a schema this library cannot read. Nothing is written
+    outside ``out`` (built as a staging folder beside it, renamed at the end).
     """
-    from tqdm.auto import tqdm
-
     out = Path(out)
     check_out(out, what="imported dataset")  # before any download
     downloaded = not Path(str(source)).exists()
     folder = resolve_source(source, revision=revision, token=token, endpoint=endpoint)
     try:
         try:
-            meta = check_export(folder)
-        except DatasetError as exc:
-            if downloaded:  # name the repo, not the temporary download folder
-                raise type(exc)(f"{source}" + (f"@{revision}" if revision else ""), exc.field, exc.problem) from None
+            return _rebuild(folder, check_export(folder), out, cache_dir=cache_dir, progress=progress)
+        except MicCheckError as exc:
+            if downloaded and (exc.path or "").startswith(str(folder)):  # name the repo, not the download folder
+                name = f"{source}" + (f"@{revision}" if revision else "")
+                raise type(exc)(name + exc.path[len(str(folder)):], exc.field, exc.problem) from None
             raise
-        episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir, exact=True)
-        frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir, exact=True) \
-            if meta.get("has_robot") else None
-        cams = {c: load_config(folder, camera_config(c), meta, cache_dir=cache_dir, exact=True)
-                for c in meta.get("cameras", []) if camera_config(c) in meta.get("configs", {})}
-        if episodes.num_rows != meta.get("episodes"):
-            raise DatasetError(folder, f"configs/{EPISODES_CONFIG}",
-                               f"{episodes.num_rows} episode rows, the marker says {meta.get('episodes')}")
-        frame_ranges = episode_ranges(frames, where=f"configs/{FRAMES_CONFIG}") if frames is not None else {}
-        cam_ranges = {c: episode_ranges(d, where=f"configs/{camera_config(c)}") for c, d in cams.items()}
-        dmeta = meta.get("dataset")
-        if not isinstance(dmeta, dict) or not isinstance(dmeta.get("name"), str) \
-                or not isinstance(dmeta.get("splits", {}), dict) \
-                or not isinstance(dmeta.get("created_utc") or "", str):
-            raise DatasetError(folder / MARKER_NAME, "dataset", "expected {name: str, splits: {...}, created_utc: str}")
-        _check_rows(episodes, folder)  # every id and file name, before anything is created
-        with staged_folder(out, what="imported dataset") as root:
-            ds = Dataset.create(root, name=dmeta["name"])
-            paths = []
-            for i in tqdm(range(episodes.num_rows), desc="import hf", unit="episode", disable=not progress):
-                row = episodes[i]
-                where = f"configs/{EPISODES_CONFIG}[{i}]"
-                for c in row["cameras"] or []:
-                    if c["name"] not in cams:
-                        raise DatasetError(folder, f"configs/{camera_config(c['name'])}",
-                                           f"missing, but episode {row['episode_id']} has camera {c['name']!r}")
-                if row["robot"] is not None and frames is None:
-                    raise DatasetError(folder, f"configs/{FRAMES_CONFIG}",
-                                       f"missing, but episode {row['episode_id']} has a robot stream")
-                try:
-                    paths.append(_write_episode(root, row, frames, frame_ranges.get(int(row["episode_index"]), (0, 0)),
-                                                cams, cam_ranges, where))
-                except MicCheckError as exc:
-                    raise type(exc)(exc.path or folder, exc.field, exc.problem) from None
-                except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
-                    raise DatasetError(folder, where, f"malformed episode row ({type(exc).__name__}: {exc})"[:300]) from None
-            ds.add_episodes(paths)
-            with ds._locked() as m:
-                m["splits"] = {k: list(v) if isinstance(v, list) else v for k, v in dmeta.get("splits", {}).items()}
-                if dmeta.get("created_utc"):
-                    m["created_utc"] = dmeta["created_utc"]
-            try:
-                Dataset.open(root)  # the finished manifest is checked before the folder becomes OUT
-            except MicCheckError as exc:
-                raise DatasetError(folder / MARKER_NAME, f"dataset/{exc.field}", exc.problem) from None
-        return Dataset.open(out)
     finally:
         if downloaded:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def _rebuild(folder: Path, meta: dict, out: Path, *, cache_dir, progress: bool) -> Dataset:
+    """The import proper: every row checked, every episode rebuilt in a staging folder renamed to ``out``."""
+    from tqdm.auto import tqdm
+
+    episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir, exact=True)
+    frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir, exact=True) \
+        if meta.get("has_robot") else None
+    cams = {c: load_config(folder, camera_config(c), meta, cache_dir=cache_dir, exact=True)
+            for c in meta.get("cameras", []) if camera_config(c) in meta.get("configs", {})}
+    if episodes.num_rows != meta.get("episodes"):
+        raise DatasetError(folder, f"configs/{EPISODES_CONFIG}",
+                           f"{episodes.num_rows} episode rows, the marker says {meta.get('episodes')}")
+    frame_ranges = episode_ranges(frames, where=f"configs/{FRAMES_CONFIG}") if frames is not None else {}
+    cam_ranges = {c: episode_ranges(d, where=f"configs/{camera_config(c)}") for c, d in cams.items()}
+    dmeta = meta.get("dataset")
+    if not isinstance(dmeta, dict) or not isinstance(dmeta.get("name"), str) \
+            or not isinstance(dmeta.get("splits", {}), dict) \
+            or not isinstance(dmeta.get("created_utc") or "", str):
+        raise DatasetError(folder / MARKER_NAME, "dataset", "expected {name: str, splits: {...}, created_utc: str}")
+    check_rows(episodes, folder)  # every id and file name, before anything is created
+    with staged_folder(out, what="imported dataset") as root:
+        ds = Dataset.create(root, name=dmeta["name"])
+        paths = []
+        for i in tqdm(range(episodes.num_rows), desc="import hf", unit="episode", disable=not progress):
+            row = episodes[i]
+            where = f"configs/{EPISODES_CONFIG}[{i}]"
+            for c in row["cameras"] or []:
+                if c["name"] not in cams:
+                    raise DatasetError(folder, f"configs/{camera_config(c['name'])}",
+                                       f"missing, but episode {row['episode_id']} has camera {c['name']!r}")
+            if row["robot"] is not None and frames is None:
+                raise DatasetError(folder, f"configs/{FRAMES_CONFIG}",
+                                   f"missing, but episode {row['episode_id']} has a robot stream")
+            try:
+                paths.append(_write_episode(root, row, frames, frame_ranges.get(int(row["episode_index"]), (0, 0)),
+                                            cams, cam_ranges, where))
+            except MicCheckError as exc:
+                raise type(exc)(exc.path or folder, exc.field, exc.problem) from None
+            except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+                raise DatasetError(folder, where, f"malformed episode row ({type(exc).__name__}: {exc})"[:300]) from None
+        ds.add_episodes(paths)
+        with ds._locked() as m:
+            m["splits"] = {k: list(v) if isinstance(v, list) else v for k, v in dmeta.get("splits", {}).items()}
+            if dmeta.get("created_utc"):
+                m["created_utc"] = dmeta["created_utc"]
+        try:
+            Dataset.open(root)  # the finished manifest is checked before the folder becomes OUT
+        except MicCheckError as exc:
+            raise DatasetError(folder / MARKER_NAME, f"dataset/{exc.field}", exc.problem) from None
+    return Dataset.open(out)
