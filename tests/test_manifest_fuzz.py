@@ -369,3 +369,16 @@ def test_cli_gives_clean_errors(base, tmp_path, case):
             assert r.returncode == 0  # info reads the manifest only, which is sound
         else:
             assert r.returncode == ok, (cmd, r.stdout, r.stderr)
+
+
+def test_unsafe_ids_and_names_never_become_paths(tmp_path):
+    ds = Dataset.create(tmp_path / "ds", name="ds")
+    for bad in ("../x", "/abs", "a/b", "..", "x\n", "-x"):
+        with pytest.raises(MicCheckError, match="not a valid episode id"):
+            ds.new_episode(episode_id=bad)
+    odd = tmp_path / "ds" / "episodes" / "my recording.h5"
+    write_episode(odd, seconds=0.1, size=(16, 24))
+    with pytest.raises(MicCheckError, match="file name must be a valid episode id"):
+        ds.add_episode(odd)
+    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["manifest.json", "my recording.h5"]
+    assert Dataset.open(ds.root).entries == []

@@ -58,6 +58,7 @@ import numpy as np
 from ..dataset import Dataset
 from ..errors import DatasetError, MicCheckError
 from ..reader import EpisodeReader
+from ..text import markdown_text
 from ._common import encode_audio, hf_list, staged_folder
 
 __all__ = ["export_lerobot", "CODEBASE_VERSION"]
@@ -485,7 +486,7 @@ def _card(info: dict, name: str, license: str, skipped: list[str], mics: dict) -
     cd = DatasetCardData(license=license, task_categories=["robotics"], tags=["LeRobot", "miccheck", "audio"],
                          configs=[{"config_name": "default", "data_files": "data/*/*.parquet"}])
     audio = (", ".join(f"`{m}` ({v['sample_rate']} Hz, {v['channels']} ch)" for m, v in mics.items()) or "none")
-    return (f"---\n{cd.to_yaml()}\n---\n\n# {name}\n\nA MicCheck dataset exported in the "
+    return (f"---\n{cd.to_yaml()}\n---\n\n# {markdown_text(name)}\n\nA MicCheck dataset exported in the "
             f"[LeRobot](https://github.com/huggingface/lerobot) v3.0 format: one row per control frame at "
             f"{info['fps']} fps, camera videos resampled to that grid, and the gripper pin-microphone audio in "
             f"the `audio/` side folder (microphones: {audio}; see `audio/info.json`)."
