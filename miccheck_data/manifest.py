@@ -15,7 +15,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from pathlib import Path, PurePosixPath
+import re
+from pathlib import Path
 
 from . import schema
 from .errors import DatasetError, SchemaVersionError
@@ -102,16 +103,27 @@ def _is_number(v) -> bool:
 
 
 def file_problem(file) -> str | None:
-    """Why ``file`` is not a safe entry file (``episodes/<id>.h5``, relative, one component), or None."""
+    """Why ``file`` is not a safe entry file, or None. Safe is exactly ``episodes/<name>.h5`` with ``<name>``
+    a valid episode id: relative, one component below ``episodes/``, no ``..``, no separator, no NUL."""
     if not isinstance(file, str):
         return f"expected a string, found {_kind(file)}"
-    p = PurePosixPath(file)
-    if p.is_absolute() or len(p.parts) != 2 or p.parts[0] != schema.EPISODES_DIR or p.as_posix() != file:
-        return f"{file!r} is not a relative path {schema.EPISODES_DIR}/<name>{schema.EPISODE_SUFFIX} inside the dataset"
-    if p.suffix != schema.EPISODE_SUFFIX or not schema.is_episode_id(p.stem):
-        return (f"{file!r}: the file name must be a valid episode id (A-Z a-z 0-9 _ . -) "
-                f"followed by {schema.EPISODE_SUFFIX}")
+    prefix, suffix = f"{schema.EPISODES_DIR}/", schema.EPISODE_SUFFIX
+    if not (file.startswith(prefix) and file.endswith(suffix) and schema.is_episode_id(file[len(prefix):-len(suffix)])):
+        return (f"{file!r}"[:200] + f" is not a relative path {prefix}<name>{suffix} inside the dataset "
+                "(<name>: a valid episode id, A-Z a-z 0-9 _ . -)")
     return None
+
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+# optional entry fields: (key, test, what the test wants)
+_OPTIONAL_FIELDS = (
+    ("task", lambda v: isinstance(v, str), "a string"),
+    ("success", lambda v: v is None or isinstance(v, bool), "true, false or null"),
+    ("recovered", lambda v: isinstance(v, bool), "true or false"),
+    ("robot_frames", lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    ("size", lambda v: _is_int(v) and v >= 0, "an integer >= 0 (bytes)"),
+    ("sha256", lambda v: isinstance(v, str) and _SHA256.fullmatch(v) is not None, "64 lowercase hex digits"),
+)
 
 
 def entry_field_problems(i: int, e) -> list[tuple[str, str]]:
@@ -138,13 +150,7 @@ def entry_field_problems(i: int, e) -> list[tuple[str, str]]:
         out.append((f"{f}.labels", "missing"))
     elif not isinstance(labels, dict) or not all(isinstance(v, str) for v in labels.values()):
         out.append((f"{f}.labels", "expected an object of text labels (str -> str)"))
-    for key, ok, what in (("task", lambda v: isinstance(v, str), "a string"),
-                          ("success", lambda v: v is None or isinstance(v, bool), "true, false or null"),
-                          ("recovered", lambda v: isinstance(v, bool), "true or false"),
-                          ("robot_frames", lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
-                          ("size", lambda v: _is_int(v) and v >= 0, "an integer >= 0 (bytes)"),
-                          ("sha256", lambda v: isinstance(v, str) and len(v) == 64
-                           and all(c in "0123456789abcdef" for c in v), "64 lowercase hex digits")):
+    for key, ok, what in _OPTIONAL_FIELDS:
         if key in e and not ok(e[key]):
             out.append((f"{f}.{key}", f"expected {what}, found {e[key]!r}"[:200]))
     for key, fields in (("audio", {"samples": 0, "sample_rate": 1}), ("cameras", {"frames": 0})):

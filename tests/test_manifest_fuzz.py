@@ -378,7 +378,7 @@ def test_unsafe_ids_and_names_never_become_paths(tmp_path):
             ds.new_episode(episode_id=bad)
     odd = tmp_path / "ds" / "episodes" / "my recording.h5"
     write_episode(odd, seconds=0.1, size=(16, 24))
-    with pytest.raises(MicCheckError, match="file name must be a valid episode id"):
+    with pytest.raises(MicCheckError, match="name>: a valid episode id"):
         ds.add_episode(odd)
     assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["manifest.json", "my recording.h5"]
     assert Dataset.open(ds.root).entries == []

@@ -586,7 +586,7 @@ class HubEpisodes:
         downloaded = not Path(str(source)).exists()
         folder = resolve_source(source, revision=revision, token=token, endpoint=endpoint)
         try:
-            meta = check_export(folder)
+            meta = check_export(folder, verify=False)  # views read; the import verifies every SHA-256
             configs = meta.get("configs", {})
             episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir)
             frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir) if FRAMES_CONFIG in configs else None
