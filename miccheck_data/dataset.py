@@ -38,14 +38,26 @@ def episode_stats(ep: EpisodeReader) -> dict[str, RunningStats]:
     return out
 
 
+def _umask() -> int:
+    """The process umask, read without changing it where Linux allows (``os.umask`` sets it, briefly
+    to 0, which a file created by another thread at that moment would inherit)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _write_json_atomic(path: Path, obj: dict) -> None:
     """Write ``obj`` to ``path`` via a temporary file, fsync and rename, with the usual file mode
     (0o666 less the umask; ``mkstemp`` alone would leave it 0600, unreadable to other users)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
-        mask = os.umask(0)
-        os.umask(mask)
-        os.fchmod(fd, 0o666 & ~mask)
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w") as fh:
             json.dump(obj, fh, indent=1, sort_keys=True)
             fh.flush()
