@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Iterator
 
 
+from . import manifest as manifest_check
 from . import schema
 from .errors import DatasetError
-from .reader import EpisodeReader, check_version
+from .reader import EpisodeReader
 from .stats import RunningStats
 from .writer import EpisodeWriter
 
@@ -37,9 +38,26 @@ def episode_stats(ep: EpisodeReader) -> dict[str, RunningStats]:
     return out
 
 
+def _umask() -> int:
+    """The process umask, read without changing it where Linux allows (``os.umask`` sets it, briefly
+    to 0, which a file created by another thread at that moment would inherit)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _write_json_atomic(path: Path, obj: dict) -> None:
+    """Write ``obj`` to ``path`` via a temporary file, fsync and rename, with the usual file mode
+    (0o666 less the umask; ``mkstemp`` alone would leave it 0600, unreadable to other users)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w") as fh:
             json.dump(obj, fh, indent=1, sort_keys=True)
             fh.flush()
@@ -90,17 +108,14 @@ class Dataset:
 
     @classmethod
     def open(cls, root: str | Path) -> "Dataset":
+        """Open a dataset folder; ``DatasetError`` (``SchemaVersionError`` for the version) naming the first
+        problem of a manifest that is unreadable or not the right shape (``manifest.manifest_problems``)."""
         root = Path(root)
         path = root / schema.MANIFEST_NAME
         if not path.exists():
             raise DatasetError(root, schema.MANIFEST_NAME, "not a MicCheck dataset (no manifest.json)")
-        try:
-            manifest = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise DatasetError(path, None, f"manifest is not valid JSON ({exc})") from None
-        if manifest.get("format") != schema.DATASET_FORMAT:
-            raise DatasetError(path, "format", f"expected {schema.DATASET_FORMAT!r}, found {manifest.get('format')!r}")
-        check_version(path, manifest.get("schema_version"))
+        manifest = manifest_check.load_manifest(path)
+        manifest_check.check_manifest(path, manifest)
         for key in ("episodes", "splits", "stats"):
             manifest.setdefault(key, [] if key == "episodes" else {})
         return cls(root, manifest)
@@ -135,7 +150,8 @@ class Dataset:
         return len(self.entries)
 
     def episode_path(self, entry: dict) -> Path:
-        return self.root / entry["file"]
+        """The file of a manifest entry; ``DatasetError`` for one outside ``episodes/`` or behind a symlink."""
+        return manifest_check.episode_file(self.root, entry.get("file"))
 
     def _next_id(self) -> str:
         used = {e["episode_id"] for e in self.entries} | {Path(p).stem for p in (self._pending or [])}
@@ -147,7 +163,7 @@ class Dataset:
 
     def new_episode(self, *, episode_id: str | None = None, **writer_kwargs) -> "DatasetEpisodeWriter":
         """An EpisodeWriter for ``episodes/<id>.h5`` that registers the episode when it closes."""
-        episode_id = episode_id or self._next_id()
+        episode_id = schema.check_episode_id(episode_id or self._next_id(), path=self.root)
         path = self.root / schema.EPISODES_DIR / f"{episode_id}{schema.EPISODE_SUFFIX}"
         return DatasetEpisodeWriter(self, path, episode_id=episode_id, **writer_kwargs)
 
@@ -161,7 +177,9 @@ class Dataset:
         for path in map(Path, paths):
             if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
                 raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
+            manifest_check.episode_file(self.root, f"{schema.EPISODES_DIR}/{path.name}")  # name, no symlink
             with EpisodeReader(path) as ep:
+                schema.check_episode_id(ep.episode_id, path=path)
                 entries.append(self._entry(ep, path))
                 stats.append(episode_stats(ep))
         with self._locked() as m:
@@ -176,6 +194,26 @@ class Dataset:
                     m["stats"][key] = (RunningStats.from_json(old).merge(s) if old else s).to_json()
         return entries
 
+    def refresh_entries(self, episode_ids=None) -> list[dict]:
+        """Record the entries of ``episode_ids`` (default: all) afresh from their files: size, SHA-256,
+        duration, labels, stream sizes. For files changed in place on purpose (``miccheck migrate``);
+        the statistics are kept (a migration does not change samples). Returns the new entries."""
+        wanted = None if episode_ids is None else set(episode_ids)
+        out = []
+        with self._locked() as m:
+            for i, e in enumerate(m["episodes"]):
+                if wanted is not None and e["episode_id"] not in wanted:
+                    continue
+                path = self.episode_path(e)
+                with EpisodeReader(path) as ep:
+                    fresh = self._entry(ep, path)
+                if fresh["episode_id"] != e["episode_id"]:
+                    raise DatasetError(path, "episode_id", f"the file is episode {fresh['episode_id']!r}, "
+                                                           f"its entry says {e['episode_id']!r}; not refreshing it")
+                m["episodes"][i] = fresh
+                out.append(fresh)
+        return out
+
     @contextmanager
     def deferred(self):
         """Register episodes closed inside this block in one manifest update at its end."""
@@ -189,6 +227,12 @@ class Dataset:
 
     @staticmethod
     def _entry(ep: EpisodeReader, path: Path) -> dict:
+        """The manifest entry of a closed episode file, with its ``size`` (bytes) and ``sha256``."""
+        return {**Dataset._entry_fields(ep, path), **manifest_check.file_record(path)}
+
+    @staticmethod
+    def _entry_fields(ep: EpisodeReader, path: Path) -> dict:
+        """What a manifest entry says about an episode, read from the open file (no checksum)."""
         return {
             "episode_id": ep.episode_id,
             "file": f"{schema.EPISODES_DIR}/{path.name}",
@@ -210,6 +254,22 @@ class Dataset:
                 raise DatasetError(self.root, "episodes", f"no episode {index_or_id!r}")
             return EpisodeReader(self.episode_path(matches[0]))
         return EpisodeReader(self.episode_path(self.entries[index_or_id]))
+
+    def checked_readers(self) -> list[EpisodeReader]:
+        """A reader for every entry (the caller closes them), each file checked against its entry (episode
+        id, labels, duration, stream sizes; ``DatasetError`` for a swapped file, a symlink or a path
+        outside ``episodes/``). On any error the readers already opened are closed."""
+        readers: list[EpisodeReader] = []
+        try:
+            for e in self.entries:
+                path = self.episode_path(e)
+                readers.append(EpisodeReader(path))
+                manifest_check.check_entry(e, path, self._entry_fields(readers[-1], path), content=False)
+        except BaseException:
+            for ep in readers:
+                ep.close()
+            raise
+        return readers
 
     def __iter__(self) -> Iterator[EpisodeReader]:
         for e in self.entries:
