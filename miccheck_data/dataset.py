@@ -11,6 +11,7 @@ import fcntl
 import json
 import os
 import tempfile
+import time
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
@@ -18,7 +19,7 @@ from typing import Iterator
 
 
 from . import schema
-from .errors import DatasetError
+from .errors import DatasetError, EpisodeExistsError
 from .reader import EpisodeReader, check_version
 from .stats import RunningStats
 from .writer import EpisodeWriter
@@ -66,6 +67,7 @@ class Dataset:
         self.root = Path(root)
         self.manifest = manifest
         self._pending: list | None = None
+        self._pending_since = 0.0
 
     # ------------------------------------------------------------- create/open
     @classmethod
@@ -146,17 +148,35 @@ class Dataset:
         return f"ep_{i:06d}"
 
     def new_episode(self, *, episode_id: str | None = None, **writer_kwargs) -> "DatasetEpisodeWriter":
-        """An EpisodeWriter for ``episodes/<id>.h5`` that registers the episode when it closes."""
-        episode_id = episode_id or self._next_id()
-        path = self.root / schema.EPISODES_DIR / f"{episode_id}{schema.EPISODE_SUFFIX}"
-        return DatasetEpisodeWriter(self, path, episode_id=episode_id, **writer_kwargs)
+        """An EpisodeWriter for ``episodes/<id>.h5`` that registers the episode when it closes.
+
+        Without ``episode_id`` the next free ``ep_NNNNNN`` is taken; the writer reserves it with an
+        exclusive create, and when another writer (thread or process) got there first the next
+        id is tried, so concurrent writers never share a file.
+        """
+        ep_dir = self.root / schema.EPISODES_DIR
+        if episode_id is not None:
+            return DatasetEpisodeWriter(self, ep_dir / f"{episode_id}{schema.EPISODE_SUFFIX}",
+                                        episode_id=episode_id, **writer_kwargs)
+        for _ in range(10_000):
+            episode_id = self._next_id()
+            try:
+                return DatasetEpisodeWriter(self, ep_dir / f"{episode_id}{schema.EPISODE_SUFFIX}",
+                                            episode_id=episode_id, **writer_kwargs)
+            except EpisodeExistsError:
+                continue  # taken since _next_id looked: its file now exists, so the next look skips it
+        raise DatasetError(self.root, "episodes", "could not reserve a free episode id")
 
     def add_episode(self, path: str | Path) -> dict:
         """Register a closed episode file that lies in ``episodes/``: manifest entry + stats merge."""
         return self.add_episodes([path])[0]
 
     def add_episodes(self, paths) -> list[dict]:
-        """Register several closed episode files with one manifest update (imports, simulations)."""
+        """Register several closed episode files with one manifest update (imports, simulations).
+
+        A file already registered under the same id and file name is left as it is (so a
+        ``recover`` that registered an episode a moment before its writer did is harmless).
+        """
         entries, stats = [], []
         for path in map(Path, paths):
             if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
@@ -165,27 +185,57 @@ class Dataset:
                 entries.append(self._entry(ep, path))
                 stats.append(episode_stats(ep))
         with self._locked() as m:
-            known = {e["episode_id"] for e in m["episodes"]}
+            known = {e["episode_id"]: e.get("file") for e in m["episodes"]}
             for entry, st in zip(entries, stats):
                 if entry["episode_id"] in known:
+                    if known[entry["episode_id"]] == entry["file"]:
+                        continue  # this very file is registered already
                     raise DatasetError(self.root, "episodes", f"episode id {entry['episode_id']!r} is already registered")
-                known.add(entry["episode_id"])
+                known[entry["episode_id"]] = entry["file"]
                 m["episodes"].append(entry)
                 for key, s in st.items():
                     old = m["stats"].get(key)
                     m["stats"][key] = (RunningStats.from_json(old).merge(s) if old else s).to_json()
         return entries
 
+    DEFERRED_FLUSH_S = 1.0  # deferred(): register closed episodes at least this often
+
     @contextmanager
     def deferred(self):
-        """Register episodes closed inside this block in one manifest update at its end."""
+        """Batch the manifest updates of episodes closed inside this block.
+
+        Closed episodes are registered together at most ``DEFERRED_FLUSH_S`` after they close
+        (and at the end of the block), so a run killed or stopped by an error midway leaves at
+        most about a second of finished episodes unregistered (``miccheck recover`` registers
+        those). An error while registering at the end never hides the error that ended the block.
+        """
         self._pending = []
+        self._pending_since = time.monotonic()
+        failed = False
         try:
             yield self
+        except BaseException:
+            failed = True
+            raise
         finally:
             pending, self._pending = self._pending, None
             if pending:
-                self.add_episodes(pending)
+                try:
+                    self.add_episodes(pending)
+                except Exception:
+                    if not failed:
+                        raise
+
+    def _register_closed(self, path: Path) -> None:
+        """Called by DatasetEpisodeWriter.close(): register now, or batch inside ``deferred()``."""
+        if self._pending is None:
+            self.add_episode(path)
+            return
+        self._pending.append(path)
+        if time.monotonic() - self._pending_since >= self.DEFERRED_FLUSH_S:
+            pending, self._pending = self._pending, []
+            self._pending_since = time.monotonic()
+            self.add_episodes(pending)
 
     @staticmethod
     def _entry(ep: EpisodeReader, path: Path) -> dict:
@@ -276,8 +326,5 @@ class DatasetEpisodeWriter(EpisodeWriter):
         was_closed = self.closed
         path = super().close(**kwargs)
         if not was_closed:
-            if self.dataset._pending is not None:
-                self.dataset._pending.append(path)
-            else:
-                self.dataset.add_episode(path)
+            self.dataset._register_closed(path)
         return path

@@ -33,3 +33,31 @@ class DatasetError(MicCheckError):
 
 class WriterError(MicCheckError):
     """An episode writer was used wrongly (unknown stream, bad shape or dtype, closed)."""
+
+
+class EpisodeExistsError(WriterError):
+    """The episode file (or its ``.partial``) already exists: another writer took this id."""
+
+
+class DiskFullError(WriterError):
+    """A write failed because the disk (or quota) is full."""
+
+
+_DISK_FULL_ERRNOS = (28, 122)  # ENOSPC, EDQUOT
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """True for an OSError with ENOSPC/EDQUOT, or an h5py error whose HDF5 message carries one
+    (HDF5 reports a failed ``write()`` as ``RuntimeError: ... errno = 28, error message = 'No space
+    left on device'``)."""
+    seen = 0
+    while exc is not None and seen < 8:
+        if isinstance(exc, OSError) and exc.errno in _DISK_FULL_ERRNOS:
+            return True
+        text = str(exc)
+        if any(f"errno = {n}," in text for n in _DISK_FULL_ERRNOS) or "No space left on device" in text \
+                or "Disk quota exceeded" in text:
+            return True
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return False

@@ -5,11 +5,20 @@ end at slightly different points (a flush writes them one after another).
 Recovery copies each stream up to its last consistent row into a new file,
 marks it ``recovered``, renames it into place atomically and only then removes
 the partial.
+
+Crash-safe and idempotent: every step can be killed and ``recover`` run again.
+A ``.partial`` locked by a live writer is skipped. A leftover ``.recovering``
+copy is redone; "final and partial both exist" means the rename happened, so
+the partial is removed once the final file checks out; and in a dataset,
+complete episode files that no manifest entry lists (left by a killed
+``recover``, ``synth`` or recorder) are registered. Leftover manifest
+temporaries are removed under the dataset lock.
 """
 from __future__ import annotations
 
+import fcntl
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -18,19 +27,59 @@ import numpy as np
 from . import schema
 from .errors import EpisodeFormatError
 
-__all__ = ["recover_partial", "recover_path", "RecoveryReport"]
+__all__ = ["recover_partial", "recover_path", "RecoveryReport", "PartialInUseError"]
+
+
+class PartialInUseError(EpisodeFormatError):
+    """The ``.partial`` is locked by a writer that is still recording."""
 
 
 @dataclass
 class RecoveryReport:
-    partial: Path
+    partial: Path | None
     episode: Path
-    kept_s: float  # recorded span kept, over all streams
-    streams: dict  # stream -> rows kept
+    kept_s: float = 0.0  # recorded span kept, over all streams
+    streams: dict = field(default_factory=dict)  # stream -> rows kept
+    # "recovered", "already recovered" (partial removed), "registered" (an unlisted complete
+    # episode), "skipped" (a live recording), "not registered" (an unlisted file that is not complete)
+    action: str = "recovered"
+    note: str = ""
 
     def __str__(self) -> str:
-        parts = ", ".join(f"{k} {v}" for k, v in self.streams.items())
-        return f"recovered {self.episode} ({self.kept_s:.3f} s kept: {parts})"
+        if self.action == "recovered":
+            parts = ", ".join(f"{k} {v}" for k, v in self.streams.items())
+            return f"recovered {self.episode} ({self.kept_s:.3f} s kept: {parts})"
+        if self.action == "skipped":
+            return f"skipped {self.partial}: a live recording (locked by its writer)"
+        if self.action == "already recovered":
+            return f"already recovered {self.episode}; removed the leftover {self.partial.name}"
+        if self.action == "registered":
+            return f"registered {self.episode} (a complete episode the manifest did not list)"
+        return f"{self.action} {self.episode}" + (f": {self.note}" if self.note else "")
+
+
+def _lock_partial(partial: Path) -> int:
+    """Open and ``flock`` the partial without waiting; raises PartialInUseError when a writer holds it."""
+    fd = os.open(partial, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise PartialInUseError(partial, None, "a live recording (locked by its writer); not touching it") from None
+    return fd
+
+
+def _final_checks_out(final: Path) -> bool:
+    """A finished episode file that is complete and passes a quick validate."""
+    from .validate import validate_episode
+
+    try:
+        with h5py.File(final, "r", locking=False) as f:
+            if not bool(f.attrs.get("complete", False)):
+                return False
+    except Exception:
+        return False
+    return not validate_episode(final, decode_frames=False)
 
 
 def _readable_rows(ds: h5py.Dataset, n: int | None = None) -> int:
@@ -99,9 +148,25 @@ def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> Reco
     if not partial.name.endswith(schema.PARTIAL_SUFFIX):
         raise EpisodeFormatError(partial, None, f"not a partial recording (name must end in {schema.PARTIAL_SUFFIX})")
     final = partial.with_name(partial.name[: -len(schema.PARTIAL_SUFFIX)])
-    if final.exists():
-        raise EpisodeFormatError(final, None, "a finished episode with this name already exists; not overwriting")
+    lock = _lock_partial(partial)  # held to the end: no writer and no second recover meddles
+    try:
+        if final.exists():
+            # A recover killed after its rename, before removing the partial (or a writer
+            # killed between its rename and closing): the final file is the result.
+            if not _final_checks_out(final):
+                raise EpisodeFormatError(final, None, "a finished episode with this name already exists and "
+                                         "does not check out; not overwriting (move one of the two away)")
+            if remove_partial:
+                partial.unlink()
+            return RecoveryReport(partial, final, action="already recovered")
+        return _rebuild(partial, final, remove_partial)
+    finally:
+        os.close(lock)
+
+
+def _rebuild(partial: Path, final: Path, remove_partial: bool) -> RecoveryReport:
     tmp = final.with_name(final.name + ".recovering")
+    tmp.unlink(missing_ok=True)  # left by a recover killed mid-copy; we hold the partial's lock
     try:
         src = h5py.File(partial, "r", locking=False)
     except OSError as exc:
@@ -190,9 +255,49 @@ def recover_path(path: str | Path) -> list[RecoveryReport]:
         ep_dir = root / schema.EPISODES_DIR if (root / schema.EPISODES_DIR).is_dir() else root
         partials = sorted(ep_dir.glob("*" + schema.PARTIAL_SUFFIX))
         dataset_root = ep_dir.parent if Dataset.is_dataset(ep_dir.parent) else None
-    reports = [recover_partial(p) for p in partials]
+    reports = []
+    for p in partials:
+        try:
+            reports.append(recover_partial(p))
+        except PartialInUseError:
+            reports.append(RecoveryReport(p, p.with_name(p.name[: -len(schema.PARTIAL_SUFFIX)]), action="skipped"))
+        except FileNotFoundError:
+            if path.is_file():
+                raise EpisodeFormatError(p, None, "no such file") from None
+            # its writer finished (renamed it) since we listed the folder: nothing to recover
+    if path.is_dir():
+        for tmp in sorted(ep_dir.glob("*" + schema.EPISODE_SUFFIX + ".recovering")):
+            if not tmp.with_name(tmp.name[: -len(".recovering")] + schema.PARTIAL_SUFFIX).exists():
+                tmp.unlink(missing_ok=True)  # its partial is gone: a stray copy nobody will finish
     if dataset_root is not None:
-        ds = Dataset.open(dataset_root)
-        for r in reports:
-            ds.add_episode(r.episode)
+        reports += _register_unlisted(Dataset.open(dataset_root), reports)
     return reports
+
+
+def _register_unlisted(ds, reports: list[RecoveryReport]) -> list[RecoveryReport]:
+    """Register every complete ``episodes/*.h5`` no manifest entry lists (recovered just now, or
+    orphaned by a killed ``recover``/``synth``), and remove leftover manifest temporaries."""
+    with ds._locked():  # serialises with every manifest writer: a leftover .tmp is nobody's
+        for tmp in ds.root.glob(schema.MANIFEST_NAME + "*.tmp"):
+            tmp.unlink(missing_ok=True)
+    listed = {Path(e.get("file", "")).name for e in ds.entries}
+    recovered_now = {r.episode for r in reports if r.action in ("recovered", "already recovered")}
+    out, todo = [], []
+    for p in sorted((ds.root / schema.EPISODES_DIR).glob("*" + schema.EPISODE_SUFFIX)):
+        if p.name in listed:
+            continue
+        try:
+            with h5py.File(p, "r", locking=False) as f:
+                complete = bool(f.attrs.get("complete", False))
+        except Exception as exc:
+            out.append(RecoveryReport(None, p, action="not registered", note=f"unreadable ({exc})"))
+            continue
+        if not complete:
+            out.append(RecoveryReport(None, p, action="not registered", note="not marked complete"))
+            continue
+        todo.append(p)
+        if p not in recovered_now:
+            out.append(RecoveryReport(None, p, action="registered"))
+    if todo:
+        ds.add_episodes(todo)
+    return out

@@ -9,6 +9,7 @@ flush; ``miccheck recover`` turns that into a valid episode.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import threading
@@ -24,7 +25,7 @@ import h5py
 import numpy as np
 
 from . import schema
-from .errors import WriterError
+from .errors import DiskFullError, EpisodeExistsError, MicCheckError, WriterError, is_disk_full
 
 __all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
 
@@ -107,6 +108,14 @@ class EpisodeWriter:
     attributes and renames it atomically to ``ep.h5``. An exception inside the
     ``with`` block still closes the episode (nothing recorded is lost) and notes
     the error; call ``discard()`` to drop an episode instead.
+
+    The ``.partial`` is created with ``O_CREAT | O_EXCL`` (two writers can never
+    share one; the loser gets :class:`EpisodeExistsError`) and stays locked
+    (``flock`` on a descriptor the writer keeps open) while the writer lives, so
+    ``miccheck recover`` leaves live recordings alone. A failed write (a full
+    disk: :class:`DiskFullError`) closes every HDF5 handle at once, without
+    writing anything more, and keeps the ``.partial`` as of its last flush for
+    ``recover``; the writer is then closed and re-raises that error.
     """
 
     def __init__(
@@ -129,7 +138,7 @@ class EpisodeWriter:
         self.path = Path(path)
         self.partial_path = self.path.with_name(self.path.name + schema.PARTIAL_SUFFIX)
         if self.path.exists():
-            raise WriterError(self.path, None, "episode file already exists; refusing to overwrite")
+            raise EpisodeExistsError(self.path, None, "episode file already exists; refusing to overwrite")
         labels = {k: str(v) for k, v in (labels or {}).items()}
         for key in schema.REQUIRED_LABELS:
             labels.setdefault(key, "")
@@ -145,6 +154,10 @@ class EpisodeWriter:
         self._lock = threading.Lock()  # streams may be fed from several threads
         self._flush_lock = threading.Lock()  # one flush at a time: resize-and-write must not interleave
         self._closed = False
+        self._failed: MicCheckError | None = None  # set when a write failed; the file is abandoned
+        self._file: h5py.File | None = None
+        self._handles: list = []  # every dataset, held open (see _hold_handles)
+        self._lock_fd: int | None = None
         self._last_flush = time.monotonic()
 
         # In-memory buffers, drained at each flush.
@@ -160,12 +173,104 @@ class EpisodeWriter:
         ) else None
 
         self.partial_path.parent.mkdir(parents=True, exist_ok=True)
+        self._reserve()
         try:
             self._create_layout(task, robot_type, control_rate_hz)
-        except WriterError:
-            raise
-        except Exception as exc:
+            self._hold_handles()
+        except BaseException as exc:
+            # Nothing was recorded yet: drop the half-made file and give the id back.
+            self._abandon()
+            self.partial_path.unlink(missing_ok=True)
+            self._release_lock()
+            if isinstance(exc, WriterError):
+                raise
+            if is_disk_full(exc):
+                raise DiskFullError(self.partial_path, None, "disk full (No space left on device): "
+                                    "cannot create the episode file") from None
+            if not isinstance(exc, Exception):
+                raise
             raise WriterError(self.partial_path, None, f"cannot create episode file: {exc}") from exc
+
+    # ------------------------------------------------------- reservation/lock
+    def _reserve(self) -> None:
+        """Create ``.partial`` exclusively and lock it (``flock``, held until close or discard)."""
+        try:
+            fd = os.open(self.partial_path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            raise EpisodeExistsError(self.partial_path, None,
+                                     "another writer is recording this episode (its .partial exists)") from None
+        except OSError as exc:
+            if is_disk_full(exc):
+                raise DiskFullError(self.partial_path, None, "disk full (No space left on device): "
+                                    "cannot create the episode file") from None
+            raise WriterError(self.partial_path, None, f"cannot create episode file: {exc}") from None
+        # Blocking: a `recover` that opened the brand-new (empty) file only holds it for a moment.
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        self._lock_fd = fd
+        if self.path.exists():  # finished by another writer between our check and our create
+            self.partial_path.unlink(missing_ok=True)
+            self._release_lock()
+            raise EpisodeExistsError(self.path, None, "episode file already exists; refusing to overwrite")
+
+    def _release_lock(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)  # closing the descriptor drops the flock
+            self._lock_fd = None
+
+    def _hold_handles(self) -> None:
+        """Keep one open handle on every dataset for the writer's lifetime.
+
+        HDF5 writes a dataset's cached chunks when its last handle closes. Without a held
+        handle that happens whenever a temporary ``group[name]`` object is garbage-collected,
+        where a failed write (ENOSPC) is only printed ("Exception ignored ... Can't decrement
+        id ref count") and lost; with it, chunks are written in ``File.flush()``, which raises.
+        """
+        found: list = []
+        self._file.visititems(lambda _name, obj: found.append(obj) if isinstance(obj, h5py.Dataset) else None)
+        self._handles = found
+
+    def _abandon(self) -> None:
+        """Close every HDF5 handle now, writing nothing more to the ``.partial``.
+
+        After a failed write HDF5 still holds dirty metadata and chunks; a plain ``close()``
+        tries to write them, fails again while releasing ids and leaves ids half-released,
+        which crashes the interpreter (SIGSEGV) when the garbage collector meets them. So
+        HDF5's descriptor is first pointed at an in-memory sink (``dup2``): the close then
+        succeeds, and the file on disk stays as of the last flush (what ``recover`` reads).
+        """
+        f, self._file = self._file, None
+        if f is not None:
+            try:
+                if f.id.valid:
+                    fd = f.id.get_vfd_handle()
+                    sink = os.memfd_create("miccheck-abandoned") if hasattr(os, "memfd_create") \
+                        else os.open(os.devnull, os.O_RDWR)
+                    try:
+                        os.dup2(sink, fd)
+                    finally:
+                        os.close(sink)
+                    f.close()
+            except Exception:
+                pass
+        self._handles = []
+        self._closed = True
+        if self._encoder is not None:
+            self._encoder.shutdown(wait=True, cancel_futures=True)
+
+    def _fail(self, exc: BaseException) -> MicCheckError:
+        """Abandon the file after a failed write; returns the error to raise (also kept)."""
+        self._abandon()
+        self._release_lock()
+        keep = f"the recording up to its last flush is kept in this file: run `miccheck recover` on it"
+        if is_disk_full(exc):
+            err: MicCheckError = DiskFullError(self.partial_path, None,
+                                               f"disk full (No space left on device); {keep} once there is free space")
+        elif isinstance(exc, MicCheckError):
+            err = exc
+        else:
+            err = WriterError(self.partial_path, None, f"writing failed ({type(exc).__name__}: {exc}); {keep}")
+        self._failed = err
+        return err
 
     # ------------------------------------------------------------------ layout
     def _create_layout(self, task: str, robot_type: str, control_rate_hz: float) -> None:
@@ -245,6 +350,8 @@ class EpisodeWriter:
 
     # ----------------------------------------------------------------- appends
     def _check_open(self) -> None:
+        if self._failed is not None:
+            raise self._failed
         if self._closed:
             raise WriterError(self.path, None, "writer is closed")
 
@@ -343,7 +450,14 @@ class EpisodeWriter:
     def flush(self) -> None:
         """Write everything buffered so far and flush the file (about once a second)."""
         with self._flush_lock:
-            self._flush()
+            if self._failed is not None:
+                raise self._failed
+            if self._file is None:
+                return
+            try:
+                self._flush()
+            except Exception as exc:
+                raise self._fail(exc) from None
 
     def _flush(self) -> None:
         with self._lock:
@@ -392,13 +506,15 @@ class EpisodeWriter:
         self._last_flush = time.monotonic()
 
     def _sync_to_disk(self) -> None:
-        self._file.flush()
+        self._file.flush()  # raises when a write fails (see _hold_handles)
         if self.fsync:
             os.fsync(self._file.id.get_vfd_handle())
 
     # ----------------------------------------------------------------- closing
     def close(self, *, success: bool | None = None, notes: str | None = None) -> Path:
         """Flush, write final attributes, and atomically rename ``.partial`` -> final path."""
+        if self._failed is not None:
+            raise self._failed
         if self._closed:
             return self.path
         if success is not None:
@@ -406,32 +522,40 @@ class EpisodeWriter:
         if notes is not None:
             self.notes = notes
         self.flush()
-        a = self._file.attrs
-        if self.success is not None:
-            a["success"] = bool(self.success)
-        a["notes"] = self.notes
-        a["complete"] = True
-        self._file.flush()
-        self._file.close()
+        try:
+            a = self._file.attrs
+            if self.success is not None:
+                a["success"] = bool(self.success)
+            a["notes"] = self.notes
+            a["complete"] = True
+            self._file.flush()
+            self._file.close()
+            self._file = None
+            self._handles = []
+            if self.fsync:
+                os.fsync(self._lock_fd)
+        except Exception as exc:
+            raise self._fail(exc) from None
         self._shutdown_encoder()
         self._closed = True
-        if self.fsync:
-            fd = os.open(self.partial_path, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
         os.replace(self.partial_path, self.path)
+        self._release_lock()  # after the rename: `recover` never sees an unlocked live .partial
         return self.path
+
+    def abort(self) -> Path:
+        """Stop without finishing: close the file, keep the ``.partial`` for ``recover``."""
+        if not self._closed:
+            self._abandon()
+        self._release_lock()
+        return self.partial_path
 
     def discard(self) -> None:
         """Drop this episode: close and delete the partial file."""
-        if self._closed:
+        if self._closed and self._failed is None:
             return
-        self._file.close()
-        self._shutdown_encoder()
-        self._closed = True
+        self._abandon()
         self.partial_path.unlink(missing_ok=True)
+        self._release_lock()
 
     def _shutdown_encoder(self) -> None:
         if self._encoder is not None:
@@ -441,11 +565,16 @@ class EpisodeWriter:
     def closed(self) -> bool:
         return self._closed
 
+    @property
+    def failed(self) -> MicCheckError | None:
+        """The error that abandoned this writer (a full disk...), or None."""
+        return self._failed
+
     def __enter__(self) -> "EpisodeWriter":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if self._closed:
+        if self._closed or self._failed is not None:
             return
         if exc is not None:
             # Keep what was recorded; say why the episode ended.
