@@ -5,12 +5,15 @@ Nothing here imports ``datasets`` or ``huggingface_hub`` at module level, so imp
 """
 from __future__ import annotations
 
+import fcntl
+import glob
 import hashlib
 import io
 import json
 import os
 import re
 import shutil
+import socket
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -150,20 +153,80 @@ def decode_audio(data: bytes, channels: int, n_samples: int | None = None, *, wh
 
 
 # ----------------------------------------------------------------------------------------- folders
+STAGING_SUFFIX = ".partial"
+STAGING_OWNER = ".miccheck_staging"  # inside a staging folder: owner pid/host, flock-ed while it is built
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def clean_stale_staging(out: str | Path) -> list[Path]:
+    """Remove staging folders of ``out`` left by killed runs; returns the removed folders.
+
+    Only folders that are provably ours and dead: named ``.<out name>.*.partial`` next to ``out``,
+    holding an owner file written by :func:`staged_folder` on this host, whose process is gone
+    and whose lock nobody holds. Anything else (an older unmarked folder, one from another host,
+    one being built right now) is left alone.
+    """
+    out = Path(out)
+    removed = []
+    if not out.parent.is_dir():
+        return removed
+    for tmp in out.parent.glob(f".{glob.escape(out.name)}.*{STAGING_SUFFIX}"):
+        owner = tmp / STAGING_OWNER
+        if tmp.is_symlink() or not tmp.is_dir() or not owner.is_file():
+            continue
+        try:
+            info = json.loads(owner.read_text())
+            fd = os.open(owner, os.O_RDONLY)
+        except (OSError, ValueError):
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue  # its run is alive
+            if info.get("host") != socket.gethostname() or _pid_alive(int(info.get("pid", 0))):
+                continue
+            shutil.rmtree(tmp, ignore_errors=True)
+            removed.append(tmp)
+        finally:
+            os.close(fd)
+    return removed
+
+
 @contextmanager
 def staged_folder(out: str | Path, *, what: str) -> Iterator[Path]:
     """Build a folder under a temporary name next to ``out`` and rename it into place at the end.
 
     ``out`` must not exist (or be an empty folder). On any error the temporary folder is removed,
-    so nothing half-written is ever left where a complete result is expected.
+    so nothing half-written is ever left where a complete result is expected. A run that is
+    killed cannot remove it: the folder holds an owner file (pid, host) locked while it is built,
+    and the next run for the same ``out`` removes such folders whose owner is gone.
     """
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise DatasetError(out, None, f"already exists; refusing to overwrite it with a {what}")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    clean_stale_staging(out)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=STAGING_SUFFIX))
+    owner = tmp / STAGING_OWNER
+    fd = None
     try:
+        fd = os.open(owner, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "what": what}).encode())
         yield tmp
+        owner.unlink()  # never part of the result
+        os.close(fd)
+        fd = None
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o777 & ~mask)  # mkdtemp made it private; give it the usual folder permissions
@@ -173,6 +236,9 @@ def staged_folder(out: str | Path, *, what: str) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
