@@ -24,11 +24,15 @@ def cmd_info(args) -> int:
     from .dataset import Dataset
     from .reader import EpisodeReader
 
+    from .rates import degraded_streams
+
     path = Path(args.path)
     if path.is_dir():
         info = Dataset.open(path).summary()
     else:
-        info = EpisodeReader(path, allow_partial=path.name.endswith(".partial")).summary()
+        with EpisodeReader(path, allow_partial=path.name.endswith(".partial")) as ep:
+            info = ep.summary()
+            info["degraded"] = [d.to_json() for d in degraded_streams(ep)]
     if args.json:
         _print_json(info)
         return 0
@@ -56,18 +60,25 @@ def cmd_info(args) -> int:
               f"measured {r['measured_rate_hz']} Hz")
     if info["events"]:
         print("  events " + ", ".join(f"{k} x{n}" for k, n in sorted(info["events"].items())))
+    if info["degraded"]:
+        print("  DEGRADED: " + "; ".join(f"{d['stream']} {d['count']} of ~{d['expected']:.0f} ({d['ratio']:.0%})"
+                                        for d in info["degraded"]))
     return 0
 
 
 def cmd_validate(args) -> int:
-    from .validate import validate_path
+    from .validate import rate_warnings, validate_path
 
     problems = validate_path(args.path, decode_frames=not args.quick)
+    warnings = rate_warnings(args.path)  # not problems: the exit status ignores them
     if args.json:
-        _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems]})
+        _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems],
+                     "warnings": [w.to_json() for w in warnings]})
     else:
         for p in problems:
             print(p)
+        for w in warnings:
+            print(f"warning: {w}")
         if not problems:
             print(f"{args.path}: valid")
     return 1 if problems else 0

@@ -313,3 +313,30 @@ def validate_path(path: str | Path, *, decode_frames: bool = True) -> list[Probl
                 problems.append(Problem(str(p), "file", "episode file not listed in the manifest"))
         return problems
     return validate_episode(path, decode_frames=decode_frames)
+
+
+def rate_warnings(path: str | Path) -> list[Problem]:
+    """Warnings (not problems) for degraded episodes, see :mod:`miccheck_data.rates`: an episode
+    file, or every listed episode of a dataset folder. Unreadable files give no warning (the
+    problems say why)."""
+    from .dataset import Dataset
+    from .rates import degraded_streams
+    from .reader import EpisodeReader
+
+    path = Path(path)
+    if path.is_dir():
+        try:
+            ds = Dataset.open(path)
+            files = [ds.episode_path(e) for e in ds.entries]
+        except Exception:
+            return []
+    else:
+        files = [path]
+    out = []
+    for p in files:
+        try:
+            with EpisodeReader(p) as ep:
+                out += [Problem(str(p), d.stream, f"degraded recording: {d.describe()}") for d in degraded_streams(ep)]
+        except Exception:
+            continue
+    return out

@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from miccheck_data.errors import DiskFullError, is_disk_full
+from miccheck_data.rates import check_rates
 from miccheck_data.writer import RobotSpec
 
 from .camera import StallDetector
@@ -684,6 +686,8 @@ class RecordingSession:
         self.pump.put_event(stop_ns, "episode_end", reason=outcome, error=None if error is None else str(error))
         streams = self.pump.detach(stop_ns)
         summary = self._summary(outcome, error, start_ns, stop_ns, streams, plan)
+        degraded = self._degraded(summary, streams)
+        summary["degraded"] = [d.to_json() for d in degraded]
         path = None
         saved = False
         try:
@@ -694,11 +698,7 @@ class RecordingSession:
                 path = writer.close(success=self._ctl["success"], notes=json.dumps(summary, sort_keys=True, default=str))
                 saved = True
         except Exception as exc:
-            try:
-                writer.discard()
-            except Exception:
-                pass
-            raise RecorderError(f"episode {writer.episode_id}: could not be saved: {exc}") from exc
+            self._save_failed(writer, exc)
         dur = (stop_ns - start_ns) / NS
         verb = {"rerecord": "discarded, re-recording", "discarded": "discarded"}.get(outcome, f"saved ({outcome})")
         msg = (f"episode {index + 1}/{total} {writer.episode_id}: {verb}, {dur:.1f} s, "
@@ -706,6 +706,8 @@ class RecordingSession:
                f"{sum(c['dropped'] for c in streams['cameras'].values())} dropped frames, "
                f"{sum(a['gap_blocks'] + a['overflow_blocks'] for a in streams['audio'].values())} audio gaps")
         self.status.message(msg)
+        for d in degraded if saved else ():
+            self.status.message(f"warning: episode {writer.episode_id} is degraded: {d}")
         if error is not None:
             self.status.message(f"error: {error}")
         result = EpisodeResult(index, writer.episode_id, path, outcome, saved, dur,
@@ -717,6 +719,38 @@ class RecordingSession:
             self.results.append(result)
             raise error
         return result
+
+    def _save_failed(self, writer, exc: Exception) -> None:
+        """Closing (or registering) the episode failed: keep what is on disk and raise a clear error.
+
+        A failed write (a full disk) leaves the ``.partial`` as of its last flush, never deleted:
+        ``miccheck recover`` rebuilds it. A file saved but not registered is registered by
+        ``recover`` too. Raises :class:`~miccheck_data.errors.DiskFullError` for a full disk (the
+        CLI prints it as ``miccheck: error: <file>: disk full ...``), else :class:`RecorderError`.
+        """
+        if writer.failed is not None:
+            writer.abort()
+            raise writer.failed from None
+        if writer.closed:  # saved as .h5, the manifest update failed
+            where = f"episode {writer.episode_id} was saved as {writer.path} but not registered"
+            if is_disk_full(exc):
+                raise DiskFullError(self.dataset.root, "manifest.json", f"disk full (No space left on device); {where}: "
+                                    f"run `miccheck recover {self.dataset.root}` once there is free space") from None
+            raise RecorderError(f"{where} ({exc}): run `miccheck recover {self.dataset.root}`") from exc
+        kept = writer.abort()
+        raise RecorderError(f"episode {writer.episode_id}: could not be saved: {exc}; the recording up to its last "
+                            f"flush is kept in {kept}: run `miccheck recover` on it") from exc
+
+    def _degraded(self, summary: dict, streams: dict) -> list:
+        """Streams that delivered below the degraded threshold (see miccheck_data.rates)."""
+        counts = {}
+        if self.follower is not None:
+            counts["robot"] = (summary["control"]["rows"], self.rate_hz)
+        for n, c in streams["cameras"].items():
+            counts[f"cameras/{n}"] = (c["frames"], c["fps_nominal"])
+        for n, a in streams["audio"].items():
+            counts[f"audio/{n}"] = (a["samples"], a["sample_rate"])
+        return check_rates(counts, summary["duration_s"])
 
     def _summary(self, outcome, error, start_ns, stop_ns, streams, plan) -> dict:
         c = self._ctl

@@ -1,0 +1,62 @@
+"""Degraded recordings: a stream below 80 % of its nominal rate is flagged by info and warned by
+validate (exit 0: a warning is not a problem); healthy episodes give no warning."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from miccheck_data import AudioSpec, CameraSpec, EpisodeReader, EpisodeWriter, RobotSpec
+from miccheck_data.rates import DEGRADED_BELOW, check_rates, degraded_streams
+
+MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
+T0 = 1_000_000_000
+
+
+def _episode(path, *, robot_every=1, frame_every=1, seconds=5.0):
+    """50 Hz control, 10 fps camera, 8 kHz audio over ``seconds``; keep every n-th row / frame."""
+    with EpisodeWriter(path, control_rate_hz=50.0, audio={"mic": AudioSpec(8_000, 1)},
+                       cameras={"cam": CameraSpec(16, 8, 10.0, encoding="raw")},
+                       robot=RobotSpec(joint_names=("a",))) as w:
+        for i in range(int(seconds * 10)):
+            w.append_audio("mic", np.zeros((800, 1), np.int16), T0 + i * 100_000_000)
+            if i % frame_every == 0:
+                w.append_frame("cam", np.zeros((8, 16, 3), np.uint8), T0 + i * 100_000_000)
+        for k in range(int(seconds * 50)):
+            if k % robot_every == 0:
+                w.append_robot(T0 + k * 20_000_000, [k], [k])
+    return path
+
+
+def test_check_rates_threshold_and_short_streams():
+    assert DEGRADED_BELOW == 0.8
+    assert check_rates({"robot": (200, 50.0)}, 5.0) == []  # exactly 80 %: fine
+    (d,) = check_rates({"robot": (199, 50.0)}, 5.0)
+    assert d.stream == "robot" and round(d.ratio, 3) == 0.796
+    assert check_rates({"robot": (0, 50.0)}, 0.1) == []  # 5 rows expected: too short to judge
+
+
+def test_healthy_episode_is_not_degraded(tmp_path):
+    p = _episode(tmp_path / "ok.h5")
+    with EpisodeReader(p) as ep:
+        assert degraded_streams(ep) == []
+    r = subprocess.run([*MICCHECK, "validate", str(p)], capture_output=True, text=True)
+    assert r.returncode == 0 and "warning" not in r.stdout
+
+
+def test_thin_robot_and_camera_streams_are_flagged_by_info_and_validate(tmp_path):
+    p = _episode(tmp_path / "thin.h5", robot_every=10, frame_every=2)
+    with EpisodeReader(p) as ep:
+        assert [d.stream for d in degraded_streams(ep)] == ["robot", "cameras/cam"]
+    info = subprocess.run([*MICCHECK, "info", str(p)], capture_output=True, text=True)
+    assert info.returncode == 0, info.stderr
+    assert "DEGRADED: robot 25 of ~250 (10%); cameras/cam 25 of ~50 (50%)" in info.stdout
+    js = json.loads(subprocess.run([*MICCHECK, "info", str(p), "--json"], capture_output=True, text=True).stdout)
+    assert [d["stream"] for d in js["degraded"]] == ["robot", "cameras/cam"]
+    v = subprocess.run([*MICCHECK, "validate", str(p)], capture_output=True, text=True)
+    assert v.returncode == 0, v.stdout + v.stderr
+    warnings = [line for line in v.stdout.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 2 and "robot: degraded recording: 25 control rows" in warnings[0]
+    assert v.stdout.strip().endswith("valid")
