@@ -68,6 +68,7 @@ class Dataset:
         self.manifest = manifest
         self._pending: list | None = None
         self._pending_since = 0.0
+        self._register_cost_s = 0.0
 
     # ------------------------------------------------------------- create/open
     @classmethod
@@ -204,13 +205,17 @@ class Dataset:
     def deferred(self):
         """Batch the manifest updates of episodes closed inside this block.
 
-        Closed episodes are registered together at most ``DEFERRED_FLUSH_S`` after they close
-        (and at the end of the block), so a run killed or stopped by an error midway leaves at
-        most about a second of finished episodes unregistered (``miccheck recover`` registers
-        those). An error while registering at the end never hides the error that ended the block.
+        Each closed episode is registered as soon as that costs at most about a tenth of the
+        time spent writing (a manifest update rewrites the whole manifest, so with many entries
+        several episodes share one update), and never later than ``DEFERRED_FLUSH_S`` after it
+        closed (then at the end of the block). A run killed or stopped by an error midway so
+        leaves at most about a second of finished episodes unregistered (``miccheck recover``
+        registers those). An error while registering at the end never hides the error that
+        ended the block.
         """
         self._pending = []
         self._pending_since = time.monotonic()
+        self._register_cost_s = 0.0
         failed = False
         try:
             yield self
@@ -232,10 +237,14 @@ class Dataset:
             self.add_episode(path)
             return
         self._pending.append(path)
-        if time.monotonic() - self._pending_since >= self.DEFERRED_FLUSH_S:
+        if time.monotonic() - self._pending_since >= min(self.DEFERRED_FLUSH_S, 10 * self._register_cost_s):
             pending, self._pending = self._pending, []
-            self._pending_since = time.monotonic()
-            self.add_episodes(pending)
+            t0 = time.monotonic()
+            try:
+                self.add_episodes(pending)
+            finally:
+                self._pending_since = time.monotonic()
+                self._register_cost_s = self._pending_since - t0
 
     @staticmethod
     def _entry(ep: EpisodeReader, path: Path) -> dict:

@@ -17,6 +17,7 @@ temporaries are removed under the dataset lock.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +27,12 @@ import numpy as np
 
 from . import schema
 from .errors import EpisodeFormatError
+from .writer import FLUSHED_ROWS
 
 __all__ = ["recover_partial", "recover_path", "RecoveryReport", "PartialInUseError"]
+
+
+_PARTIAL_ONLY_ATTRS = (FLUSHED_ROWS,)  # bookkeeping of a live .partial, not part of an episode
 
 
 class PartialInUseError(EpisodeFormatError):
@@ -82,10 +87,22 @@ def _final_checks_out(final: Path) -> bool:
     return not validate_episode(final, decode_frames=False)
 
 
-def _readable_rows(ds: h5py.Dataset, n: int | None = None) -> int:
+def _flushed_rows(src: h5py.File) -> dict[str, int]:
+    """Dataset path -> rows as of the writer's last fully successful flush (empty when unknown)."""
+    try:
+        return {str(k): int(v) for k, v in json.loads(src.attrs[FLUSHED_ROWS]).items()}
+    except Exception:  # an older writer, or the attributes are damaged: rely on the readability checks
+        return {}
+
+
+def _readable_rows(ds: h5py.Dataset, n: int | None = None, flushed: dict | None = None) -> int:
     """How many leading rows of ``ds`` actually read back (a kill mid-flush can leave a tail
-    whose chunks point past the end of the file); checked one chunk at a time."""
+    whose chunks point past the end of the file), checked one chunk at a time, and never more
+    than the writer's last successful flush recorded (a failed flush can leave shapes that
+    point at chunks never written, which read back as zeros)."""
     n = ds.shape[0] if n is None else min(n, ds.shape[0])
+    if flushed and ds.name in flushed:
+        n = min(n, flushed[ds.name])
     step = ds.chunks[0] if ds.chunks else max(n, 1)
     m = 0
     while m < n:
@@ -101,22 +118,27 @@ def _readable_rows(ds: h5py.Dataset, n: int | None = None) -> int:
 def _consistent_lengths(src: h5py.File) -> dict[str, int]:
     """Rows to keep per stream group path, so every kept row is complete and readable."""
     keep: dict[str, int] = {}
+    flushed = _flushed_rows(src)
+
+    def rows(ds):
+        return _readable_rows(ds, flushed=flushed)
+
     for name in src.get("audio", {}):
         g = src["audio"][name]
-        n_blocks = _readable_rows(g["blocks"])
+        n_blocks = rows(g["blocks"])
         blocks = g["blocks"][:n_blocks]
-        n_pcm = _readable_rows(g["pcm"])
+        n_pcm = rows(g["pcm"])
         ends = blocks["first_sample"].astype(np.int64) + blocks["n_samples"]
         keep[f"audio/{name}"] = int(np.searchsorted(ends, n_pcm, side="right"))  # blocks whose samples all exist
     for name in src.get("cameras", {}):
         g = src["cameras"][name]
-        keep[f"cameras/{name}"] = min(_readable_rows(g["frames"]), _readable_rows(g["time_ns"]))
+        keep[f"cameras/{name}"] = min(rows(g["frames"]), rows(g["time_ns"]))
     if "robot" in src:
         g = src["robot"]
-        keep["robot"] = min(_readable_rows(g[k]) for k in ("time_ns", "state", "action"))
+        keep["robot"] = min(rows(g[k]) for k in ("time_ns", "state", "action"))
     if "events" in src:
         g = src["events"]
-        keep["events"] = min(_readable_rows(g[k]) for k in ("time_ns", "kind", "data"))
+        keep["events"] = min(rows(g[k]) for k in ("time_ns", "kind", "data"))
     return keep
 
 
@@ -184,7 +206,8 @@ def _rebuild(partial: Path, final: Path, remove_partial: bool) -> RecoveryReport
                 raise EpisodeFormatError(partial, "schema", "not a MicCheck episode")
             keep = _consistent_lengths(src)
             for k, v in src.attrs.items():
-                dst.attrs[k] = v
+                if k not in _PARTIAL_ONLY_ATTRS:
+                    dst.attrs[k] = v
             for top in ("audio", "cameras", "robot", "events"):
                 if top in src:
                     dst.create_group(top)

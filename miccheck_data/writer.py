@@ -29,6 +29,11 @@ from .errors import DiskFullError, EpisodeExistsError, MicCheckError, WriterErro
 
 __all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
 
+# Root attribute of a ``.partial`` only (removed at close): JSON {dataset HDF5 path: rows} as of
+# the last flush that fully succeeded. A failed flush (a full disk) can leave shapes on disk that
+# point past the data actually written; recovery keeps no row beyond these counts.
+FLUSHED_ROWS = "partial_flushed_rows"
+
 
 @dataclass(frozen=True)
 class AudioSpec:
@@ -177,6 +182,8 @@ class EpisodeWriter:
         try:
             self._create_layout(task, robot_type, control_rate_hz)
             self._hold_handles()
+            self._file.attrs[FLUSHED_ROWS] = self._row_counts()
+            self._sync_to_disk()
         except BaseException as exc:
             # Nothing was recorded yet: drop the half-made file and give the id back.
             self._abandon()
@@ -456,8 +463,17 @@ class EpisodeWriter:
                 return
             try:
                 self._flush()
+                self._commit_rows()
             except Exception as exc:
                 raise self._fail(exc) from None
+
+    def _commit_rows(self) -> None:
+        """Second phase of a flush: record the row counts the flush just made durable."""
+        self._file.attrs.modify(FLUSHED_ROWS, self._row_counts())
+        self._sync_to_disk()
+
+    def _row_counts(self) -> str:
+        return json.dumps({d.name: int(d.shape[0]) for d in self._handles}, sort_keys=True)
 
     def _flush(self) -> None:
         with self._lock:
@@ -527,6 +543,8 @@ class EpisodeWriter:
             if self.success is not None:
                 a["success"] = bool(self.success)
             a["notes"] = self.notes
+            if FLUSHED_ROWS in a:
+                del a[FLUSHED_ROWS]
             a["complete"] = True
             self._file.flush()
             self._file.close()
