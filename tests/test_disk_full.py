@@ -7,14 +7,13 @@ ENOSPC) shows up as a negative return code instead of killing the test run.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
 import textwrap
-import uuid
 
 import pytest
+from _tmpfs import small_tmpfs
 
 from miccheck_data import Dataset, EpisodeReader
 from miccheck_data.recover import recover_path
@@ -26,18 +25,8 @@ MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
 @pytest.fixture
 def full_disk(tmp_path):
     """A 3 MiB tmpfs mounted on a fresh folder; unmounted afterwards."""
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs to fill needs root")
-    mnt = tmp_path / f"tmpfs-{uuid.uuid4().hex[:6]}"
-    mnt.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip() or r.returncode}")
-    try:
+    with small_tmpfs(tmp_path, "3m") as mnt:
         yield mnt
-    finally:
-        if subprocess.run(["umount", str(mnt)], capture_output=True).returncode != 0:
-            subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
 FILL = textwrap.dedent("""
