@@ -96,3 +96,24 @@ def test_synth_on_a_full_disk_says_so_and_registers_finished_episodes(full_disk,
     ds = Dataset.open(copy)
     assert {e["file"].split("/")[-1] for e in ds.entries} >= set(finished)
     assert validate_path(copy, decode_frames=False) == []
+
+
+def test_export_and_import_on_a_full_disk_say_so_and_leave_nothing(tmp_path):
+    from conftest import write_episode
+
+    from miccheck_data.hub.export import export_hf
+
+    ds = Dataset.create(tmp_path / "src")
+    for i in range(8):
+        write_episode(ds.new_episode, seconds=1.0, seed=i)
+    export_hf(tmp_path / "src", tmp_path / "exp", progress=False)
+    with small_tmpfs(tmp_path, "1m") as mnt:
+        for args in (["import", "hf", str(tmp_path / "exp"), str(mnt / "imp")],
+                     ["export", "hf", str(tmp_path / "src"), str(mnt / "exp")]):
+            r = subprocess.run([*MICCHECK, *args], capture_output=True, text=True, timeout=180)
+            assert r.returncode == 2, (args, r.returncode, r.stderr[-2000:])
+            assert r.stderr.strip().splitlines()[-1] == (
+                f"miccheck: error: {mnt / args[-1].split('/')[-1]}: disk full (No space left on device): the "
+                f"{'imported dataset' if args[0] == 'import' else 'Hub export'} was not written "
+                "(its staging folder was removed)")
+            assert list(mnt.iterdir()) == []

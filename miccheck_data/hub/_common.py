@@ -21,7 +21,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ..errors import DatasetError, MicCheckError
+from ..errors import DatasetError, MicCheckError, is_disk_full
 
 EXPORT_FORMAT = "miccheck.hf_export"
 EXPORT_FORMAT_VERSION = 1
@@ -233,8 +233,11 @@ def staged_folder(out: str | Path, *, what: str) -> Iterator[Path]:
         if out.exists():
             out.rmdir()  # the empty folder the check above allowed
         os.replace(tmp, out)
-    except BaseException:
+    except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(exc, Exception) and is_disk_full(exc):
+            raise DatasetError(out, None, f"disk full (No space left on device): the {what} was not written "
+                                          "(its staging folder was removed)") from None
         raise
     finally:
         if fd is not None:

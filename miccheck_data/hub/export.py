@@ -136,17 +136,29 @@ class _ShardWriter:
         if table.num_rows == 0:
             return
         table = table.cast(self.schema) if table.schema != self.schema else table
-        if self._writer is not None and self._bytes >= self.limit:
-            self._writer.close()
-            self._writer = None
-        if self._writer is None:
-            path = self.folder / f"part-{len(self.files):05d}.parquet"
-            self.files.append(path)
-            self._writer = pq.ParquetWriter(path, self.schema, compression="zstd")
-            self._bytes = 0
-        self._writer.write_table(table, row_group_size=self.row_group_rows)
+        try:
+            if self._writer is not None and self._bytes >= self.limit:
+                self._writer.close()
+                self._writer = None
+            if self._writer is None:
+                path = self.folder / f"part-{len(self.files):05d}.parquet"
+                self.files.append(path)
+                self._writer = pq.ParquetWriter(path, self.schema, compression="zstd")
+                self._bytes = 0
+            self._writer.write_table(table, row_group_size=self.row_group_rows)
+        except BaseException:
+            self._abort()  # a failed write (a full disk): close now, not in the garbage collector
+            raise
         self._bytes += table.nbytes
         self.rows += table.num_rows
+
+    def _abort(self) -> None:
+        w, self._writer = self._writer, None
+        if w is not None:
+            try:
+                w.close()
+            except Exception:
+                pass
 
     def close(self) -> list[dict]:
         if self._writer is not None:
