@@ -15,6 +15,7 @@ import os
 import threading
 import time
 import uuid
+import weakref
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -214,6 +215,7 @@ class EpisodeWriter:
         # Blocking: a `recover` that opened the brand-new (empty) file only holds it for a moment.
         fcntl.flock(fd, fcntl.LOCK_EX)
         self._lock_fd = fd
+        self._lock_closer = weakref.finalize(self, os.close, fd)  # a writer dropped unclosed frees it too
         if self.path.exists():  # finished by another writer between our check and our create
             self.partial_path.unlink(missing_ok=True)
             self._release_lock()
@@ -221,7 +223,7 @@ class EpisodeWriter:
 
     def _release_lock(self) -> None:
         if self._lock_fd is not None:
-            os.close(self._lock_fd)  # closing the descriptor drops the flock
+            self._lock_closer()  # closes the descriptor (once), which drops the flock
             self._lock_fd = None
 
     def _hold_handles(self) -> None:
