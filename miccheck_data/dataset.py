@@ -19,7 +19,7 @@ from typing import Iterator
 
 
 from . import schema
-from .errors import DatasetError, EpisodeExistsError
+from .errors import DatasetError, EpisodeExistsError, is_disk_full
 from .reader import EpisodeReader, check_version
 from .stats import RunningStats
 from .writer import EpisodeWriter
@@ -46,8 +46,11 @@ def _write_json_atomic(path: Path, obj: dict) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and is_disk_full(exc):
+            raise DatasetError(path, None, "disk full (No space left on device): the manifest was not updated "
+                                           "(run `miccheck recover` on the dataset once there is free space)") from None
         raise
 
 

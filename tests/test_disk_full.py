@@ -117,3 +117,19 @@ def test_export_and_import_on_a_full_disk_say_so_and_leave_nothing(tmp_path):
                 f"{'imported dataset' if args[0] == 'import' else 'Hub export'} was not written "
                 "(its staging folder was removed)")
             assert list(mnt.iterdir()) == []
+
+
+def test_manifest_update_on_a_full_disk_is_a_clear_error(tmp_path):
+    from miccheck_data.errors import DatasetError
+
+    with small_tmpfs(tmp_path, "1m") as mnt:
+        ds = Dataset.create(mnt / "ds")
+        before = (mnt / "ds" / "manifest.json").read_bytes()
+        with open(mnt / "filler", "wb", buffering=0) as fh:  # take every free byte
+            with pytest.raises(OSError):
+                while True:
+                    fh.write(b"\0" * 4096)
+        with pytest.raises(DatasetError, match=r"disk full \(No space left on device\): the manifest was not updated"):
+            ds.set_split("train", [])
+        assert (mnt / "ds" / "manifest.json").read_bytes() == before
+        assert not list((mnt / "ds").glob("manifest.json*.tmp"))
