@@ -16,7 +16,6 @@ temporaries are removed under the dataset lock.
 """
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ import numpy as np
 
 from . import schema
 from .errors import EpisodeFormatError
+from .partial import try_lock
 from .writer import FLUSHED_ROWS
 
 __all__ = ["recover_partial", "recover_path", "RecoveryReport", "PartialInUseError"]
@@ -64,13 +64,10 @@ class RecoveryReport:
 
 
 def _lock_partial(partial: Path) -> int:
-    """Open and ``flock`` the partial without waiting; raises PartialInUseError when a writer holds it."""
-    fd = os.open(partial, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise PartialInUseError(partial, None, "a live recording (locked by its writer); not touching it") from None
+    """Hold the partial's writer lock (see partial.py); raises PartialInUseError when a writer holds it."""
+    fd = try_lock(partial)
+    if fd is None:
+        raise PartialInUseError(partial, None, "a live recording (locked by its writer); not touching it")
     return fd
 
 

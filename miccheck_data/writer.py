@@ -9,13 +9,11 @@ flush; ``miccheck recover`` turns that into a valid episode.
 """
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import threading
 import time
 import uuid
-import weakref
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -25,7 +23,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from . import schema
+from . import partial, schema
 from .errors import DiskFullError, EpisodeExistsError, MicCheckError, WriterError, is_disk_full
 
 __all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
@@ -163,7 +161,7 @@ class EpisodeWriter:
         self._failed: MicCheckError | None = None  # set when a write failed; the file is abandoned
         self._file: h5py.File | None = None
         self._handles: list = []  # every dataset, held open (see _hold_handles)
-        self._lock_fd: int | None = None
+        self._partial_lock: partial.PartialLock | None = None
         self._last_flush = time.monotonic()
 
         # In-memory buffers, drained at each flush.
@@ -179,7 +177,7 @@ class EpisodeWriter:
         ) else None
 
         self.partial_path.parent.mkdir(parents=True, exist_ok=True)
-        self._reserve()
+        self._partial_lock = partial.reserve(self.partial_path, self.path)  # exclusive create + flock, see partial.py
         try:
             self._create_layout(task, robot_type, control_rate_hz)
             self._hold_handles()
@@ -200,31 +198,10 @@ class EpisodeWriter:
             raise WriterError(self.partial_path, None, f"cannot create episode file: {exc}") from exc
 
     # ------------------------------------------------------- reservation/lock
-    def _reserve(self) -> None:
-        """Create ``.partial`` exclusively and lock it (``flock``, held until close or discard)."""
-        try:
-            fd = os.open(self.partial_path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
-        except FileExistsError:
-            raise EpisodeExistsError(self.partial_path, None,
-                                     "another writer is recording this episode (its .partial exists)") from None
-        except OSError as exc:
-            if is_disk_full(exc):
-                raise DiskFullError(self.partial_path, None, "disk full (No space left on device): "
-                                    "cannot create the episode file") from None
-            raise WriterError(self.partial_path, None, f"cannot create episode file: {exc}") from None
-        # Blocking: a `recover` that opened the brand-new (empty) file only holds it for a moment.
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        self._lock_fd = fd
-        self._lock_closer = weakref.finalize(self, os.close, fd)  # a writer dropped unclosed frees it too
-        if self.path.exists():  # finished by another writer between our check and our create
-            self.partial_path.unlink(missing_ok=True)
-            self._release_lock()
-            raise EpisodeExistsError(self.path, None, "episode file already exists; refusing to overwrite")
-
     def _release_lock(self) -> None:
-        if self._lock_fd is not None:
-            self._lock_closer()  # closes the descriptor (once), which drops the flock
-            self._lock_fd = None
+        if self._partial_lock is not None:
+            self._partial_lock.release()
+            self._partial_lock = None
 
     def _hold_handles(self) -> None:
         """Keep one open handle on every dataset for the writer's lifetime.
@@ -239,28 +216,9 @@ class EpisodeWriter:
         self._handles = found
 
     def _abandon(self) -> None:
-        """Close every HDF5 handle now, writing nothing more to the ``.partial``.
-
-        After a failed write HDF5 still holds dirty metadata and chunks; a plain ``close()``
-        tries to write them, fails again while releasing ids and leaves ids half-released,
-        which crashes the interpreter (SIGSEGV) when the garbage collector meets them. So
-        HDF5's descriptor is first pointed at an in-memory sink (``dup2``): the close then
-        succeeds, and the file on disk stays as of the last flush (what ``recover`` reads).
-        """
+        """Close every HDF5 handle now, writing nothing more (see :func:`partial.abandon_h5`)."""
         f, self._file = self._file, None
-        if f is not None:
-            try:
-                if f.id.valid:
-                    fd = f.id.get_vfd_handle()
-                    sink = os.memfd_create("miccheck-abandoned") if hasattr(os, "memfd_create") \
-                        else os.open(os.devnull, os.O_RDWR)
-                    try:
-                        os.dup2(sink, fd)
-                    finally:
-                        os.close(sink)
-                    f.close()
-            except Exception:
-                pass
+        partial.abandon_h5(f)
         self._handles = []
         self._closed = True
         if self._encoder is not None:
@@ -553,7 +511,7 @@ class EpisodeWriter:
             self._file = None
             self._handles = []
             if self.fsync:
-                os.fsync(self._lock_fd)
+                self._partial_lock.fsync()
         except Exception as exc:
             raise self._fail(exc) from None
         self._shutdown_encoder()
