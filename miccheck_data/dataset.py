@@ -116,17 +116,23 @@ class Dataset:
         return (Path(root) / schema.MANIFEST_NAME).exists()
 
     @contextmanager
-    def _locked(self):
-        """Serialise manifest updates between processes (one writer at a time)."""
+    def _lock_file(self):
+        """Hold the dataset's manifest lock (``.lock``, ``flock``) for the block."""
         with open(self.root / ".lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             try:
-                fresh = Dataset.open(self.root)
-                self.manifest = fresh.manifest
-                yield self.manifest
-                _write_json_atomic(self.root / schema.MANIFEST_NAME, self.manifest)
+                yield
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
+
+    @contextmanager
+    def _locked(self):
+        """Serialise manifest updates between processes (one writer at a time)."""
+        with self._lock_file():
+            fresh = Dataset.open(self.root)
+            self.manifest = fresh.manifest
+            yield self.manifest
+            _write_json_atomic(self.root / schema.MANIFEST_NAME, self.manifest)
 
     # ---------------------------------------------------------------- episodes
     @property

@@ -297,7 +297,7 @@ def recover_path(path: str | Path) -> list[RecoveryReport]:
 def _register_unlisted(ds, reports: list[RecoveryReport]) -> list[RecoveryReport]:
     """Register every complete ``episodes/*.h5`` no manifest entry lists (recovered just now, or
     orphaned by a killed ``recover``/``synth``), and remove leftover manifest temporaries."""
-    with ds._locked():  # serialises with every manifest writer: a leftover .tmp is nobody's
+    with ds._lock_file():  # serialises with every manifest writer: a leftover .tmp is nobody's
         for tmp in ds.root.glob(schema.MANIFEST_NAME + "*.tmp"):
             tmp.unlink(missing_ok=True)
     listed = {Path(e.get("file", "")).name for e in ds.entries}
