@@ -13,6 +13,7 @@ import pytest
 
 import miccheck_data.recover as recover_mod
 from miccheck_data import AudioSpec, Dataset, EpisodeReader, EpisodeWriter
+from miccheck_data.errors import EpisodeFormatError
 from miccheck_data.recover import recover_path
 from miccheck_data.validate import validate_path
 
@@ -113,12 +114,11 @@ def test_orphan_registered_by_recover_then_by_its_writer(tmp_path):
 
 def test_final_and_partial_with_a_broken_final_is_refused(tmp_path):
     root = tmp_path / "ds"
-    ds = _left_partial(root)
+    _left_partial(root)
     (root / "episodes" / "ep_000000.h5").write_bytes(b"not hdf5")
-    with pytest.raises(Exception, match="does not check out"):
+    with pytest.raises(EpisodeFormatError, match="does not check out"):
         recover_path(root)
     assert (root / "episodes" / "ep_000000.h5.partial").exists()
-    del ds
 
 
 def test_recovered_episode_reads_back(tmp_path):
