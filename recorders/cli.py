@@ -283,6 +283,9 @@ def cmd_record(args) -> int:
             rig.close()
     saved = [r for r in results if r.saved]
     errors = [r for r in results if r.end_reason == "error"]
+    degraded = [r.episode_id for r in saved if r.summary.get("degraded")]
     print(f"recorded {len(saved)} episode(s) into {args.out} "
-          f"({sum(r.duration_s for r in saved):.1f} s)", file=sys.stderr)
+          f"({sum(r.duration_s for r in saved):.1f} s)"
+          + (f"; degraded (streams below their nominal rate): {', '.join(degraded)}" if degraded else ""),
+          file=sys.stderr)
     return 1 if errors else 0

@@ -24,6 +24,7 @@ def test_servo_faults_at_rate_0_2_mark_the_episode_degraded(tmp_path):
             "--sim-audio", "generator", "--seed", "1")
     assert r.returncode == 0, r.stderr
     assert "warning: episode ep_000000 is degraded: robot:" in r.stderr
+    assert "recorded 1 episode(s)" in r.stderr and "degraded (streams below their nominal rate): ep_000000" in r.stderr
     ep_path = out / "episodes" / "ep_000000.h5"
     with EpisodeReader(ep_path) as ep:
         notes = json.loads(ep.attrs["notes"])
