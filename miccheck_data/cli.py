@@ -120,7 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="do not decode every JPEG frame")
     p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("recover", help="turn .partial files left by a killed recorder into episodes")
+    p = sub.add_parser("recover", help="turn .partial files left by a killed recorder into episodes (skipping live "
+                       "recordings) and register complete episodes the manifest does not list")
     p.add_argument("path", help="a .partial file or a dataset folder")
     p.set_defaults(func=cmd_recover)
 
