@@ -26,11 +26,15 @@ def cmd_info(args) -> int:
     from .reader import EpisodeReader
     from .text import printable as p
 
+    from .rates import degraded_streams
+
     path = Path(args.path)
     if path.is_dir():
         info = Dataset.open(path).summary()
     else:
-        info = EpisodeReader(path, allow_partial=path.name.endswith(".partial")).summary()
+        with EpisodeReader(path, allow_partial=path.name.endswith(".partial")) as ep:
+            info = ep.summary()
+            info["degraded"] = [d.to_json() for d in degraded_streams(ep)]
     if args.json:
         _print_json(info)  # JSON escapes control characters itself
         return 0
@@ -60,22 +64,29 @@ def cmd_info(args) -> int:
               f"measured {r['measured_rate_hz']} Hz")
     if info["events"]:
         print("  events " + ", ".join(f"{p(k)} x{n}" for k, n in sorted(info["events"].items())))
+    if info["degraded"]:
+        print("  DEGRADED: " + "; ".join(f"{p(d['stream'])} {d['count']} of ~{d['expected']:.0f} ({d['ratio']:.0%})"
+                                        for d in info["degraded"]))
     return 0
 
 
 def cmd_validate(args) -> int:
-    from .validate import validate_path
+    from .validate import rate_warnings, validate_path
 
     if not Path(args.path).exists():  # nothing to give a verdict on: a failure (2), not "problems found" (1)
         raise MicCheckError(args.path, None, "no such file or folder")
     from .text import printable
 
     problems = validate_path(args.path, decode_frames=not args.quick)
+    warnings = rate_warnings(args.path)  # not problems: the exit status ignores them
     if args.json:
-        _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems]})
+        _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems],
+                     "warnings": [w.to_json() for w in warnings]})
     else:
         for p in problems:
             print(printable(p))  # a file or label named "x\nmiccheck: valid" must not forge a line
+        for w in warnings:
+            print(f"warning: {printable(w)}")
         if not problems:
             print(f"{args.path}: valid")
     return 1 if problems else 0
@@ -127,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="do not decode every JPEG frame")
     p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("recover", help="turn .partial files left by a killed recorder into episodes")
+    p = sub.add_parser("recover", help="turn .partial files left by a killed recorder into episodes (skipping live "
+                       "recordings) and register complete episodes the manifest does not list")
     p.add_argument("path", help="a .partial file or a dataset folder")
     p.set_defaults(func=cmd_recover)
 
