@@ -166,7 +166,7 @@ class Dataset:
         return manifest_check.episode_file(self.root, entry.get("file"))
 
     def _next_id(self) -> str:
-        used = {e["episode_id"] for e in self.entries} | {Path(p).stem for p in (self._pending or [])}
+        used = {e["episode_id"] for e in self.entries} | {entry["episode_id"] for entry, _ in (self._pending or [])}
         i = len(self.entries) + len(self._pending or [])
         while f"ep_{i:06d}" in used or (self.root / schema.EPISODES_DIR / f"ep_{i:06d}{schema.EPISODE_SUFFIX}").exists() \
                 or (self.root / schema.EPISODES_DIR / f"ep_{i:06d}{schema.EPISODE_SUFFIX}{schema.PARTIAL_SUFFIX}").exists():
@@ -204,18 +204,24 @@ class Dataset:
         A file already registered under the same id and file name is left as it is (so a
         ``recover`` that registered an episode a moment before its writer did is harmless).
         """
-        entries, stats = [], []
-        for path in map(Path, paths):
-            if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
-                raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
-            manifest_check.episode_file(self.root, f"{schema.EPISODES_DIR}/{path.name}")  # name, no symlink
-            with EpisodeReader(path) as ep:
-                schema.check_episode_id(ep.episode_id, path=path)
-                entries.append(self._entry(ep, path))
-                stats.append(episode_stats(ep))
+        return self._commit([self._prepare(path) for path in map(Path, paths)])
+
+    def _prepare(self, path: Path) -> tuple[dict, dict]:
+        """Read a closed episode file for registration: its manifest entry and its statistics."""
+        if path.parent.resolve() != (self.root / schema.EPISODES_DIR).resolve():
+            raise DatasetError(path, None, f"episode files must lie in {self.root / schema.EPISODES_DIR}")
+        manifest_check.episode_file(self.root, f"{schema.EPISODES_DIR}/{path.name}")  # name, no symlink
+        with EpisodeReader(path) as ep:
+            schema.check_episode_id(ep.episode_id, path=path)
+            return self._entry(ep, path), episode_stats(ep)
+
+    def _commit(self, prepared: list[tuple[dict, dict]]) -> list[dict]:
+        """One manifest update registering prepared (entry, stats) pairs."""
+        entries = []
         with self._locked() as m:
             known = {e["episode_id"]: e.get("file") for e in m["episodes"]}
-            for entry, st in zip(entries, stats):
+            for entry, st in prepared:
+                entries.append(entry)
                 if entry["episode_id"] in known:
                     if known[entry["episode_id"]] == entry["file"]:
                         continue  # this very file is registered already
@@ -253,9 +259,10 @@ class Dataset:
     def deferred(self):
         """Batch the manifest updates of episodes closed inside this block.
 
-        Each closed episode is registered as soon as that costs at most about a tenth of the
-        time spent writing (a manifest update rewrites the whole manifest, so with many entries
-        several episodes share one update), and never later than ``DEFERRED_FLUSH_S`` after it
+        Each closed episode is read for registration when it closes (entry, SHA-256, statistics);
+        the manifest update that records it runs as soon as that costs at most about a tenth of the
+        time spent writing (an update rewrites the whole manifest, so with many entries several
+        episodes share one update), and never later than ``DEFERRED_FLUSH_S`` after it
         closed (then at the end of the block). A run killed or stopped by an error midway so
         leaves at most about a second of finished episodes unregistered (``miccheck recover``
         registers those). An error while registering at the end never hides the error that
@@ -274,7 +281,7 @@ class Dataset:
             pending, self._pending = self._pending, None
             if pending:
                 try:
-                    self.add_episodes(pending)
+                    self._commit(pending)
                 except Exception:
                     if not failed:
                         raise
@@ -284,12 +291,12 @@ class Dataset:
         if self._pending is None:
             self.add_episode(path)
             return
-        self._pending.append(path)
+        self._pending.append(self._prepare(Path(path)))  # reading the file is not what batching saves
         if time.monotonic() - self._pending_since >= min(self.DEFERRED_FLUSH_S, 10 * self._register_cost_s):
             pending, self._pending = self._pending, []
             t0 = time.monotonic()
             try:
-                self.add_episodes(pending)
+                self._commit(pending)
             finally:
                 self._pending_since = time.monotonic()
                 self._register_cost_s = self._pending_since - t0
