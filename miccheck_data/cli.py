@@ -60,17 +60,18 @@ def cmd_info(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .validate import validate_path
+    from .validate import errors, validate_path
 
     problems = validate_path(args.path, decode_frames=not args.quick)
+    valid = not errors(problems)  # notes (e.g. "no checksums in this schema version") are not damage
     if args.json:
-        _print_json({"path": args.path, "valid": not problems, "problems": [p.to_json() for p in problems]})
+        _print_json({"path": args.path, "valid": valid, "problems": [p.to_json() for p in problems]})
     else:
         for p in problems:
             print(p)
-        if not problems:
+        if valid:
             print(f"{args.path}: valid")
-    return 1 if problems else 0
+    return 0 if valid else 1
 
 
 def cmd_recover(args) -> int:

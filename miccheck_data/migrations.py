@@ -3,6 +3,8 @@
 Readers already accept every older minor version of their major (missing
 optional streams read as empty); migrating rewrites a file to the current
 layout so that tools that expect it (and ``validate``) see a current file.
+A file that does not open, or that ``validate`` finds damaged, is refused
+(``EpisodeFormatError``): a migration must not seal damage under fresh checksums.
 """
 from __future__ import annotations
 
@@ -13,8 +15,8 @@ from typing import Callable
 
 import h5py
 
-from . import schema
-from .errors import SchemaVersionError
+from . import checksums, schema
+from .errors import EpisodeFormatError, SchemaVersionError
 from .reader import check_version
 
 
@@ -32,22 +34,48 @@ def _add_events_group(f: h5py.File) -> None:
 # from-version -> (to-version, step)
 MIGRATIONS: dict[str, tuple[str, Callable[[h5py.File], None]]] = {
     "1.0": ("1.1", _add_events_group),
+    # 1.1 -> 1.2: per-frame and per-event CRC-32 datasets and attrs_crc32, computed from the content.
+    # (attrs_crc32 is sealed again after schema_version changes: see migrate_file.)
+    "1.1": ("1.2", checksums.add_checksums),
 }
 
 
+def _version_of(path: Path) -> str:
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            if f.attrs.get("schema") != schema.SCHEMA_NAME:
+                raise EpisodeFormatError(path, "schema", "not a MicCheck episode")
+            version = f.attrs.get("schema_version")
+    except EpisodeFormatError:
+        raise
+    except Exception as exc:  # OSError (truncated, not HDF5), RuntimeError (damaged attributes) ...
+        raise EpisodeFormatError(path, None, f"not a readable HDF5 file, truncated or corrupt ({exc})") from None
+    return version.decode("utf-8", "replace") if isinstance(version, bytes) else str(version)
+
+
 def migrate_file(path: str | Path) -> list[str]:
-    """Upgrade an episode file to the current schema version; returns the steps applied."""
+    """Upgrade an episode file to the current schema version; returns the steps applied
+    (empty for a valid, current file). Raises ``EpisodeFormatError`` for a missing, unreadable or
+    damaged file (as ``validate`` reports it) and ``SchemaVersionError`` for an unknown version."""
+    from .validate import errors, validate_episode
+
     path = Path(path)
-    with h5py.File(path, "r", locking=False) as f:
-        version = str(f.attrs.get("schema_version"))
+    if not path.is_file():
+        raise EpisodeFormatError(path, None, "no such file")
+    version = _version_of(path)
     check_version(path, version)
+    damage = errors(validate_episode(path, decode_frames=False))
+    if damage:
+        first = damage[0]
+        raise EpisodeFormatError(path, first.field, f"{first.problem}; not migrating a damaged file "
+                                 f"({len(damage)} problem(s): run `miccheck validate`)")
     steps = []
     if version == schema.SCHEMA_VERSION:
         return steps
     tmp = path.with_name(path.name + ".migrating")
     shutil.copy2(path, tmp)
     try:
-        with h5py.File(tmp, "r+") as f:
+        with h5py.File(tmp, "r+", locking=False) as f:
             while version != schema.SCHEMA_VERSION:
                 if version not in MIGRATIONS:
                     raise SchemaVersionError(path, "schema_version", f"no migration from {version}")
@@ -56,6 +84,8 @@ def migrate_file(path: str | Path) -> list[str]:
                 f.attrs["schema_version"] = target
                 steps.append(f"{version} -> {target}")
                 version = target
+            if checksums.ATTRS_CRC_NAME in f.attrs:
+                checksums.seal_attrs(f)  # the root attributes changed (schema_version)
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)

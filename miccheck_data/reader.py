@@ -15,7 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import schema
+from . import checksums, schema
 from .errors import EpisodeFormatError, SchemaVersionError
 
 __all__ = ["EpisodeReader", "AudioStream", "CameraStream", "RobotStream", "check_version"]
@@ -65,11 +65,11 @@ class AudioStream(_Stream):
     def __init__(self, reader, name):
         super().__init__(reader, f"audio/{name}")
         self.name = name
-        g = reader._group(self.group_path)
+        attrs = reader._attrs(self.group_path)
         try:
-            self.sample_rate = int(g.attrs["sample_rate"])
-            self.channels = int(g.attrs["channels"])
-            self.device = json.loads(g.attrs.get("device", "{}"))
+            self.sample_rate = int(attrs["sample_rate"])
+            self.channels = int(attrs["channels"])
+            self.device = json.loads(attrs.get("device", "{}"))
         except Exception as exc:
             raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
         self.blocks = reader._read_small(f"{self.group_path}/blocks")
@@ -140,12 +140,12 @@ class CameraStream(_Stream):
     def __init__(self, reader, name):
         super().__init__(reader, f"cameras/{name}")
         self.name = name
-        g = reader._group(self.group_path)
+        attrs = reader._attrs(self.group_path)
         try:
-            self.encoding = str(g.attrs["encoding"])
-            self.width = int(g.attrs["width"])
-            self.height = int(g.attrs["height"])
-            self.fps = float(g.attrs["fps"])
+            self.encoding = str(attrs["encoding"])
+            self.width = int(attrs["width"])
+            self.height = int(attrs["height"])
+            self.fps = float(attrs["fps"])
         except Exception as exc:
             raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
         if self.encoding not in schema.CAMERA_ENCODINGS:
@@ -154,6 +154,8 @@ class CameraStream(_Stream):
         n_frames = self._ds("frames").shape[0]
         if n_frames != len(self.time_ns):
             raise self._fail("time_ns", f"{len(self.time_ns)} times for {n_frames} frames")
+        # Per-frame CRC-32 (schema 1.2); None = not verified (verify=False, or an older file).
+        self._crc = reader._item_checksums(f"{self.group_path}/{checksums.CRC_NAME}", n_frames)
 
     def __len__(self) -> int:
         return len(self.time_ns)
@@ -162,13 +164,20 @@ class CameraStream(_Stream):
         """The stored JPEG bytes of frame ``i`` (JPEG cameras only)."""
         if self.encoding != "jpeg":
             raise self._fail("frames", "raw camera has no JPEG bytes")
-        return self._reader._read_item(f"{self.group_path}/frames", i).tobytes()
+        return self._stored(i).tobytes()
+
+    def _stored(self, i: int) -> np.ndarray:
+        """The stored item ``i`` of ``frames``, checked against its CRC-32 when the reader verifies."""
+        data = self._reader._read_item(f"{self.group_path}/frames", i)
+        if self._crc is not None and checksums.crc32(data) != int(self._crc[i]):
+            raise self._fail(f"frames[{int(i) % len(self)}]", "checksum mismatch: the frame's stored bytes are damaged")
+        return data
 
     def frame(self, i: int) -> np.ndarray:
         """Frame ``i`` as RGB uint8 (H, W, 3)."""
         if not -len(self) <= i < len(self):
             raise IndexError(f"{self._reader.path}: {self.group_path}: frame {i} of {len(self)}")
-        data = self._reader._read_item(f"{self.group_path}/frames", i)
+        data = self._stored(i)
         if self.encoding == "raw":
             return data
         try:
@@ -186,12 +195,12 @@ class RobotStream(_Stream):
 
     def __init__(self, reader):
         super().__init__(reader, "robot")
-        g = reader._group("robot")
+        attrs = reader._attrs("robot")
         try:
-            self.joint_names = json.loads(g.attrs["joint_names"])
-            self.action_names = json.loads(g.attrs.get("action_names", g.attrs["joint_names"]))
-            self.state_units = str(g.attrs["state_units"])
-            self.action_units = str(g.attrs["action_units"])
+            self.joint_names = json.loads(attrs["joint_names"])
+            self.action_names = json.loads(attrs.get("action_names", attrs["joint_names"]))
+            self.state_units = str(attrs["state_units"])
+            self.action_units = str(attrs["action_units"])
         except Exception as exc:
             raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
         self.time_ns = reader._read_small("robot/time_ns")
@@ -255,10 +264,16 @@ class EpisodeReader:
         ep.robot.state(0, 50)                      # float32 (50, joints)
 
     Errors are ``EpisodeFormatError`` / ``SchemaVersionError`` naming the file and field.
+
+    ``verify=True`` (the default) checks the schema-1.2 checksums as items are read: attributes when
+    a stream is opened, each frame's CRC-32 in ``frame``/``frame_bytes``, each event row in
+    ``events``; a mismatch raises ``EpisodeFormatError`` naming the file, field and index. Files of
+    schema 1.0/1.1 have no such checksums and read unverified (``checksummed`` is False).
     """
 
-    def __init__(self, path: str | Path, *, allow_partial: bool = False):
+    def __init__(self, path: str | Path, *, allow_partial: bool = False, verify: bool = True):
         self.path = Path(path)
+        self.verify = bool(verify)
         self._handle: h5py.File | None = None
         self._pid: int | None = None
         self._datasets: dict[str, h5py.Dataset] = {}
@@ -266,12 +281,26 @@ class EpisodeReader:
         if not self.path.exists():
             raise EpisodeFormatError(self.path, None, "no such file")
         f = self._file
-        a = f.attrs
-        if a.get("schema") != schema.SCHEMA_NAME:
-            raise EpisodeFormatError(self.path, "schema", f"not a MicCheck episode (schema attribute {a.get('schema')!r})")
-        self.version = check_version(self.path, a.get("schema_version"))
         try:
-            self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in a.items()}
+            name = f.attrs.get("schema")
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, "schema", f"unreadable attribute ({exc})") from None
+        if name != schema.SCHEMA_NAME:
+            raise EpisodeFormatError(self.path, "schema", f"not a MicCheck episode (schema attribute {name!r})")
+        try:
+            version_text = f.attrs.get("schema_version")
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, "schema_version", f"unreadable attribute ({exc})") from None
+        self.version = check_version(self.path, version_text)
+        self.checksummed = self.version >= checksums.FIRST_VERSION
+        self.attrs = self._attrs("/")
+        for key, value in self.attrs.items():
+            spec = schema.ROOT_ATTRS.get(key)
+            if spec is None:
+                raise EpisodeFormatError(self.path, key, "unknown root attribute (not in the schema)")
+            if not schema.attr_has_type(value, spec[0]):
+                raise EpisodeFormatError(self.path, key, f"expected {spec[0].__name__}, found {type(value).__name__}")
+        try:
             self.labels: dict = json.loads(self.attrs["labels"])
             self.episode_id = str(self.attrs["episode_id"])
             self.control_rate_hz = float(self.attrs["control_rate_hz"])
@@ -283,9 +312,12 @@ class EpisodeReader:
         if not allow_partial and not bool(self.attrs.get("complete", False)):
             raise EpisodeFormatError(self.path, "complete", "episode was not closed (run `miccheck recover`)")
         self.success = self.attrs.get("success")
-        self.audio_names = sorted(f["audio"].keys()) if "audio" in f else []
-        self.camera_names = sorted(f["cameras"].keys()) if "cameras" in f else []
-        self.has_robot = "robot" in f
+        self.audio_names = self._stream_names("audio")
+        self.camera_names = self._stream_names("cameras")
+        try:
+            self.has_robot = "robot" in f
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, "robot", f"unreadable group ({exc})") from None
 
     # ------------------------------------------------------------ handle
     @property
@@ -362,6 +394,56 @@ class EpisodeReader:
         except Exception as exc:
             raise EpisodeFormatError(self.path, f"{path}[{i}]", f"unreadable data ({exc})") from None
 
+    def _stream_names(self, top: str) -> list[str]:
+        """Sorted stream names of ``audio``/``cameras``, each checked with ``schema.is_stream_name``."""
+        try:
+            names = sorted(self._file[top].keys()) if top in self._file else []
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, top, f"unreadable group ({exc})") from None
+        for name in names:
+            if not schema.is_stream_name(name):
+                raise EpisodeFormatError(self.path, f"{top}/{name!r}", "not a valid stream name (damaged group name?)")
+        return names
+
+    def _attrs(self, path: str) -> dict:
+        """Every attribute of the group at ``path`` as Python values (``attrs_crc32`` left out), each
+        string checked as UTF-8 and, when verifying a 1.2 file, the set checked against ``attrs_crc32``."""
+        where = "" if path == "/" else f"{path}/attrs/"
+        obj = self._file if path == "/" else self._group(path)
+        try:
+            raw = {k: obj.attrs[k] for k in obj.attrs.keys()}
+            crc = checksums.attrs_crc32(obj.attrs) if self.verify and self.checksummed else None
+        except Exception as exc:  # h5py: RuntimeError/OSError/KeyError on a damaged object header or heap
+            raise EpisodeFormatError(self.path, f"{where}*" if where else "attrs", f"unreadable attributes ({exc})") from None
+        out = {}
+        for key, value in raw.items():
+            if checksums.text_problem(key):
+                raise EpisodeFormatError(self.path, f"{where}{key!r}", "attribute name is not valid UTF-8")
+            value = value.item() if hasattr(value, "item") and getattr(value, "ndim", 1) == 0 else value
+            problem = checksums.text_problem(value)
+            if problem:
+                raise EpisodeFormatError(self.path, f"{where}{key}", problem)
+            if isinstance(value, bytes):
+                value = value.decode("utf-8")
+            out[key] = value
+        stored = out.pop(checksums.ATTRS_CRC_NAME, None)
+        if crc is not None:
+            if stored is None:
+                raise EpisodeFormatError(self.path, f"{where}{checksums.ATTRS_CRC_NAME}", "checksum missing (required since schema 1.2)")
+            if int(stored) != crc:
+                raise EpisodeFormatError(self.path, f"{where}{checksums.ATTRS_CRC_NAME}" if where else checksums.ATTRS_CRC_NAME,
+                                         "checksum mismatch: the attributes are damaged")
+        return out
+
+    def _item_checksums(self, path: str, n: int) -> np.ndarray | None:
+        """The ``crc32`` dataset at ``path`` (uint32, ``n`` rows), or None when not verifying."""
+        if not (self.verify and self.checksummed):
+            return None
+        crc = self._read_small(path)
+        if crc.ndim != 1 or len(crc) != n:
+            raise EpisodeFormatError(self.path, path, f"{len(crc)} checksums for {n} items")
+        return crc
+
     # ----------------------------------------------------------- streams
     def audio(self, name: str | None = None) -> AudioStream:
         """A microphone stream (the first one when ``name`` is None)."""
@@ -402,19 +484,25 @@ class EpisodeReader:
             if "events" not in self._file:
                 self._cache["events"] = []  # 1.0 layout: the events stream did not exist yet
             else:
+                self._attrs("events")
                 times = self._read_small("events/time_ns")
                 kinds = self._read_small("events/kind")
                 datas = self._read_small("events/data")
                 if not len(times) == len(kinds) == len(datas):
                     raise EpisodeFormatError(self.path, "events", "time_ns, kind and data lengths differ")
+                crc = self._item_checksums(f"events/{checksums.CRC_NAME}", len(times))
                 out = []
-                for t, k, d in zip(times, kinds, datas):
-                    k = k.decode() if isinstance(k, bytes) else str(k)
-                    d = d.decode() if isinstance(d, bytes) else str(d)
+                for i, (t, k, d) in enumerate(zip(times, kinds, datas)):
+                    if crc is not None and checksums.event_crc32(t, k, d) != int(crc[i]):
+                        raise EpisodeFormatError(self.path, f"events[{i}]", "checksum mismatch: the event row is damaged")
                     try:
+                        k = k.decode() if isinstance(k, bytes) else str(k)
+                        d = d.decode() if isinstance(d, bytes) else str(d)
                         out.append(Event(int(t), k, json.loads(d) if d else {}))
+                    except UnicodeError:
+                        raise EpisodeFormatError(self.path, f"events[{i}]", "kind or data is not valid UTF-8") from None
                     except json.JSONDecodeError:
-                        raise EpisodeFormatError(self.path, "events/data", f"event at {int(t)} ns is not JSON") from None
+                        raise EpisodeFormatError(self.path, f"events/data[{i}]", f"event at {int(t)} ns is not JSON") from None
                 self._cache["events"] = out
         evs = self._cache["events"]
         return [e for e in evs if kind is None or e.kind == kind]

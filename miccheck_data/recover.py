@@ -15,7 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import schema
+from . import checksums, schema
 from .errors import EpisodeFormatError
 
 __all__ = ["recover_partial", "recover_path", "RecoveryReport"]
@@ -61,13 +61,13 @@ def _consistent_lengths(src: h5py.File) -> dict[str, int]:
         keep[f"audio/{name}"] = int(np.searchsorted(ends, n_pcm, side="right"))  # blocks whose samples all exist
     for name in src.get("cameras", {}):
         g = src["cameras"][name]
-        keep[f"cameras/{name}"] = min(_readable_rows(g["frames"]), _readable_rows(g["time_ns"]))
+        keep[f"cameras/{name}"] = min(_readable_rows(g[k]) for k in ("frames", "time_ns", checksums.CRC_NAME) if k in g)
     if "robot" in src:
         g = src["robot"]
         keep["robot"] = min(_readable_rows(g[k]) for k in ("time_ns", "state", "action"))
     if "events" in src:
         g = src["events"]
-        keep["events"] = min(_readable_rows(g[k]) for k in ("time_ns", "kind", "data"))
+        keep["events"] = min(_readable_rows(g[k]) for k in ("time_ns", "kind", "data", checksums.CRC_NAME) if k in g)
     return keep
 
 
@@ -143,6 +143,8 @@ def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> Reco
                 n = keep[f"cameras/{name}"]
                 _copy_truncated(g_src["frames"], g_dst, "frames", n)
                 _copy_truncated(g_src["time_ns"], g_dst, "time_ns", n)
+                if checksums.CRC_NAME in g_src:  # schema 1.2: one checksum per kept frame
+                    _copy_truncated(g_src[checksums.CRC_NAME], g_dst, checksums.CRC_NAME, n)
                 streams[f"cameras/{name}"] = n
                 if n:
                     t = g_dst["time_ns"]
@@ -165,6 +167,8 @@ def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> Reco
             dst.attrs["recovery_note"] = (
                 f"rebuilt from {partial.name}; kept {kept_s:.3f} s: " + ", ".join(f"{k}={v}" for k, v in streams.items())
             )
+            if checksums.ATTRS_CRC_NAME in dst.attrs:
+                checksums.seal_attrs(dst)  # the root attributes just changed
     except EpisodeFormatError:
         tmp.unlink(missing_ok=True)
         raise

@@ -10,12 +10,16 @@ Layout (``*`` = one group per stream, named by the user)::
     /audio/*/blocks           BLOCK_DTYPE (blocks,): the capture-block table
     /cameras/*/frames         vlen uint8 (frames,) JPEG bytes, or uint8 (frames, H, W, 3) raw RGB
     /cameras/*/time_ns        int64 (frames,)
+    /cameras/*/crc32          uint32 (frames,): CRC-32 of each frame's stored bytes (since 1.2)
     /robot/time_ns            int64 (frames,)
     /robot/state              float32 (frames, joints)
     /robot/action             float32 (frames, action_dims)
     /events/time_ns           int64 (events,)
     /events/kind              utf-8 str (events,)
     /events/data              utf-8 JSON object (events,)
+    /events/crc32             uint32 (events,): CRC-32 of each event row (since 1.2)
+
+The root and every stream group carry ``attrs_crc32`` (since 1.2), see ``checksums.py``.
 
 All times are int64 nanoseconds on one host monotonic clock. An audio sample's
 time comes from its capture block: ``t = host_time_ns + (i - first_sample) * 1e9 // sample_rate``
@@ -31,7 +35,7 @@ from .errors import MicCheckError
 
 SCHEMA_NAME = "miccheck.episode"
 SCHEMA_MAJOR = 1
-SCHEMA_MINOR = 1
+SCHEMA_MINOR = 2
 SCHEMA_VERSION = f"{SCHEMA_MAJOR}.{SCHEMA_MINOR}"
 
 DATASET_FORMAT = "miccheck.dataset"
@@ -71,7 +75,22 @@ ROOT_ATTRS = {
     "writer": (str, True),  # library and version that wrote the file
     "success": (bool, False),  # absent = unknown
     "recovery_note": (str, False),
+    "attrs_crc32": (int, False),  # required since 1.2: CRC-32 of the other root attributes (checksums.py)
 }
+
+
+
+def attr_has_type(value, typ) -> bool:
+    """Whether an attribute value as h5py reads it back has the ``ROOT_ATTRS`` type ``typ``
+    (bool: a bool; float: any real number; int: an integer; str: a str)."""
+    if isinstance(value, (bool, np.bool_)):
+        return typ is bool
+    if typ is float:
+        return isinstance(value, (int, float, np.integer, np.floating))
+    if typ is int:
+        return isinstance(value, (int, np.integer))
+    return isinstance(value, typ)
+
 
 CAMERA_ENCODINGS = ("jpeg", "raw")
 

@@ -2,6 +2,8 @@
 
 ``validate_episode`` never raises for bad input: it returns ``Problem`` rows
 naming file, field and problem, so ``miccheck validate`` can list them all.
+A row whose ``level`` is ``"note"`` is not damage (e.g. a schema 1.0/1.1 file has no
+checksums, so its frames, events and attributes cannot be verified).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import schema
+from . import checksums, schema
 from .errors import MicCheckError
 from .reader import decode_jpeg
 
@@ -26,21 +28,68 @@ class Problem:
     file: str
     field: str
     problem: str
+    level: str = "error"  # "error": the file is damaged or breaks the schema; "note": information only
 
     def __str__(self) -> str:
-        return f"{self.file}: {self.field}: {self.problem}"
+        return f"{self.file}: {self.field}: " + ("note: " if self.level == "note" else "") + self.problem
 
     def to_json(self) -> dict:
-        return {"file": self.file, "field": self.field, "problem": self.problem}
+        return {"file": self.file, "field": self.field, "problem": self.problem, "level": self.level}
+
+
+def errors(problems: list[Problem]) -> list[Problem]:
+    """The problems that are damage (level "error"), without the notes."""
+    return [p for p in problems if p.level == "error"]
 
 
 class _Checker:
     def __init__(self, path: Path):
         self.path = path
         self.problems: list[Problem] = []
+        self.checksummed = False  # schema >= 1.2: per-item checksums and attrs_crc32 are required
 
-    def add(self, field: str, problem: str) -> None:
-        self.problems.append(Problem(str(self.path), field, problem))
+    def add(self, field: str, problem: str, level: str = "error") -> None:
+        self.problems.append(Problem(str(self.path), field, problem, level))
+
+    def attrs(self, obj, where: str) -> dict | None:
+        """Every attribute of ``obj`` (a group or the file) as Python values, each string checked as
+        UTF-8 and the set checked against ``attrs_crc32`` (1.2); None when they cannot be read."""
+        prefix = f"{where}/attrs/" if where else ""
+        try:
+            raw = {k: obj.attrs[k] for k in obj.attrs.keys()}
+            crc = checksums.attrs_crc32(obj.attrs)
+        except Exception as exc:
+            self.add(f"{prefix}*" if prefix else "attrs", f"unreadable attributes ({_short(exc)})")
+            return None
+        out = {}
+        for key, value in raw.items():
+            if checksums.text_problem(key):
+                self.add(f"{prefix}{key!r}", "attribute name is not valid UTF-8")
+                continue
+            value = value.item() if hasattr(value, "item") and getattr(value, "ndim", 1) == 0 else value
+            problem = checksums.text_problem(value)
+            if problem:
+                self.add(f"{prefix}{key}", problem)
+            out[key] = value
+        stored = out.pop(checksums.ATTRS_CRC_NAME, None)
+        if self.checksummed:
+            if stored is None:
+                self.add(f"{prefix}{checksums.ATTRS_CRC_NAME}", "checksum missing (required since schema 1.2)")
+            elif not isinstance(stored, (int, np.integer)) or int(stored) != crc:
+                self.add(f"{prefix}{checksums.ATTRS_CRC_NAME}", "checksum mismatch: the attributes are damaged")
+        return out
+
+    def crcs(self, f: h5py.File, name: str, n: int):
+        """The ``crc32`` dataset ``name`` (n rows) of a 1.2 file; None for older files or when unreadable."""
+        if not self.checksummed:
+            return None
+        crc = self.read(f, name)
+        if crc is None:
+            return None
+        if crc.dtype.kind != "u" or crc.ndim != 1 or len(crc) != n:
+            self.add(name, f"expected uint32 ({n},) checksums, found {crc.dtype} {crc.shape}")
+            return None
+        return crc
 
     def read(self, f: h5py.File, name: str):
         """Read a whole dataset, or record why it cannot be read (None)."""
@@ -88,6 +137,11 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
             _check_root(c, f)
             if c.problems and c.problems[0].field in ("schema", "schema_version"):
                 return c.problems
+            if not c.checksummed:
+                c.add("schema_version", f"schema {f.attrs.get('schema_version')} has no checksums: damage to frames, "
+                      "events and attributes cannot be detected (`miccheck migrate` adds them)", level="note")
+            for path in checksums.stream_groups(f)[1:]:
+                c.attrs(f[path], path)
             for name in _keys(c, f, "audio"):
                 _check_audio(c, f, f"audio/{name}")
             for name in _keys(c, f, "cameras"):
@@ -108,19 +162,27 @@ def _keys(c: _Checker, f: h5py.File, group: str) -> list[str]:
         c.add(group, "missing group")
         return []
     try:
-        return sorted(f[group].keys())
+        names = sorted(f[group].keys())
     except Exception as exc:
         c.add(group, f"unreadable group ({_short(exc)})")
         return []
+    for name in names:
+        if not schema.is_stream_name(name):
+            c.add(f"{group}/{name!r}", "not a valid stream name (damaged group name?)")
+    return [n for n in names if schema.is_stream_name(n)]
 
 
 def _check_root(c: _Checker, f: h5py.File) -> None:
-    a = f.attrs
-    name = a.get("schema")
+    try:
+        name = f.attrs.get("schema")
+        version = f.attrs.get("schema_version")
+    except Exception as exc:
+        c.add("schema", f"unreadable root attributes ({_short(exc)})")
+        return
+    name = name.decode("utf-8", "replace") if isinstance(name, bytes) else name
     if name != schema.SCHEMA_NAME:
         c.add("schema", f"not a MicCheck episode (schema attribute {name!r})")
         return
-    version = a.get("schema_version")
     try:
         major, minor = schema.parse_version(version)
     except Exception:
@@ -129,17 +191,22 @@ def _check_root(c: _Checker, f: h5py.File) -> None:
     if major != schema.SCHEMA_MAJOR or minor > schema.SCHEMA_MINOR:
         c.add("schema_version", f"file is schema {major}.{minor}; this library reads {schema.SCHEMA_MAJOR}.0 to {schema.SCHEMA_VERSION}")
         return
+    c.checksummed = (major, minor) >= checksums.FIRST_VERSION
+    a = c.attrs(f, "")
+    if a is None:
+        return
+    for key in sorted(set(a) - set(schema.ROOT_ATTRS)):
+        c.add(repr(key) if not key.isprintable() else key, "unknown root attribute (not in the schema)")
     for key, (typ, required) in schema.ROOT_ATTRS.items():
+        if key == checksums.ATTRS_CRC_NAME:
+            continue  # checked by c.attrs
         if key not in a:
             if required:
                 c.add(key, "required root attribute missing")
             continue
-        v = a[key]
-        v = v.item() if hasattr(v, "item") else v
-        ok = isinstance(v, (bool, np.bool_)) if typ is bool else isinstance(v, (int, float)) if typ is float else isinstance(v, str)
-        if not ok:
-            c.add(key, f"expected {typ.__name__}, found {type(v).__name__}")
-    if "labels" in a:
+        if not schema.attr_has_type(a[key], typ):
+            c.add(key, f"expected {typ.__name__}, found {type(a[key]).__name__}")
+    if isinstance(a.get("labels"), str):
         try:
             labels = json.loads(a["labels"])
             if not isinstance(labels, dict):
@@ -149,7 +216,7 @@ def _check_root(c: _Checker, f: h5py.File) -> None:
                 c.add("labels", f"missing label keys {missing}")
         except Exception:
             c.add("labels", "not a JSON object")
-    if "control_rate_hz" in a:
+    if schema.attr_has_type(a.get("control_rate_hz"), float):
         rate = float(a["control_rate_hz"])
         if not np.isfinite(rate) or rate <= 0:
             c.add("control_rate_hz", f"must be a positive number, found {rate}")
@@ -228,15 +295,26 @@ def _check_camera(c: _Checker, f: h5py.File, g: str, decode: bool) -> None:
     if enc == "raw":
         if ds.dtype != np.uint8 or ds.shape[1:] != (h, w, 3):
             c.add(f"{g}/frames", f"expected uint8 (frames, {h}, {w}, 3), found {ds.dtype} {ds.shape}")
-        return
-    if ds.dtype.kind != "O":
+            return
+    elif ds.dtype.kind != "O":
         c.add(f"{g}/frames", f"expected variable-length JPEG bytes, found {ds.dtype}")
         return
-    if not decode:
-        return
+    crc = c.crcs(f, f"{g}/{checksums.CRC_NAME}", ds.shape[0])
+    if crc is None and (enc == "raw" or not decode):
+        return  # nothing per frame to check (raw frames without checksums: only their chunks' own checks)
     for i in range(ds.shape[0]):
         try:
-            img = decode_jpeg(ds[i])
+            item = ds[i]
+        except Exception as exc:
+            c.add(f"{g}/frames[{i}]", f"unreadable data ({_short(exc)})")
+            continue
+        if crc is not None and checksums.crc32(item) != int(crc[i]):
+            c.add(f"{g}/frames[{i}]", "checksum mismatch: the frame's stored bytes are damaged")
+            continue
+        if enc == "raw" or not decode:
+            continue
+        try:
+            img = decode_jpeg(item)
         except Exception:
             c.add(f"{g}/frames[{i}]", "JPEG data does not decode")
             continue
@@ -279,7 +357,14 @@ def _check_events(c: _Checker, f: h5py.File) -> None:
     if not len(t) == len(kinds) == len(data):
         c.add("events", f"time_ns, kind and data lengths differ ({len(t)}, {len(kinds)}, {len(data)})")
         return
-    for i, d in enumerate(data):
+    crc = c.crcs(f, f"events/{checksums.CRC_NAME}", len(t))
+    for i, (ti, k, d) in enumerate(zip(t, kinds, data)):
+        if crc is not None and checksums.event_crc32(ti, k, d) != int(crc[i]):
+            c.add(f"events[{i}]", "checksum mismatch: the event row is damaged")
+            continue
+        if checksums.text_problem(k) or checksums.text_problem(d):
+            c.add(f"events[{i}]", "kind or data is not valid UTF-8")
+            continue
         try:
             json.loads(d)
         except Exception:

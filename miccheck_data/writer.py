@@ -23,7 +23,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from . import schema
+from . import checksums, schema
 from .errors import WriterError
 
 __all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
@@ -210,6 +210,7 @@ class EpisodeWriter:
                                  maxshape=(None, spec.height, spec.width, 3), dtype="u1",
                                  chunks=(1, spec.height, spec.width, 3))
             g.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(1024,), fletcher32=True)
+            checksums.create_crc_dataset(g)  # CRC-32 of each frame's stored bytes (schema 1.2)
             for key in ("width", "height"):
                 g.attrs[key] = int(getattr(spec, key))
             g.attrs["fps"] = float(spec.fps)
@@ -238,9 +239,12 @@ class EpisodeWriter:
 
         ev = f.create_group("events")
         str_dt = h5py.string_dtype("utf-8")
-        ev.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(256,))
+        ev.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(256,), fletcher32=True)
         ev.create_dataset("kind", shape=(0,), maxshape=(None,), dtype=str_dt, chunks=(256,))
         ev.create_dataset("data", shape=(0,), maxshape=(None,), dtype=str_dt, chunks=(256,))
+        checksums.create_crc_dataset(ev)  # CRC-32 of each event row (schema 1.2)
+        for path in checksums.stream_groups(f):
+            checksums.seal_attrs(f[path])
         self._sync_to_disk()
 
     # ----------------------------------------------------------------- appends
@@ -377,6 +381,8 @@ class EpisodeWriter:
                     ds[start + i] = p if isinstance(p, np.ndarray) else np.frombuffer(p, dtype=np.uint8)
             else:
                 self._extend(g["frames"], np.stack(payloads))
+            # After the frames: a crash in between leaves frames without a checksum, which recovery trims.
+            self._extend(g[checksums.CRC_NAME], np.array([checksums.crc32(p) for p in payloads], dtype="<u4"))
             self._extend(g["time_ns"], np.array([t for _, t in items], dtype=np.int64))
         if robot:
             g = f["robot"]
@@ -388,6 +394,7 @@ class EpisodeWriter:
             self._extend(g["data"], [d for _, _, d in events])
             self._extend(g["kind"], [k for _, k, _ in events])
             self._extend(g["time_ns"], np.array([t for t, _, _ in events], dtype=np.int64))
+            self._extend(g[checksums.CRC_NAME], np.array([checksums.event_crc32(*e) for e in events], dtype="<u4"))
         self._sync_to_disk()
         self._last_flush = time.monotonic()
 
@@ -411,6 +418,7 @@ class EpisodeWriter:
             a["success"] = bool(self.success)
         a["notes"] = self.notes
         a["complete"] = True
+        checksums.seal_attrs(self._file)
         self._file.flush()
         self._file.close()
         self._shutdown_encoder()

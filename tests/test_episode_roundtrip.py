@@ -10,6 +10,7 @@ import pytest
 from miccheck_data import (AudioSpec, CameraSpec, Dataset, DatasetError, EpisodeFormatError, EpisodeReader,
                            EpisodeWriter, RobotSpec, RunningStats, SchemaVersionError, WriterError, BLOCK_GAP)
 from miccheck_data.migrations import migrate_file
+from miccheck_data.schema import SCHEMA_VERSION
 from miccheck_data.validate import validate_episode
 
 from conftest import JOINTS, T0, write_episode
@@ -155,7 +156,7 @@ def test_dataset_create_append_filter_and_stats(small_dataset):
         ds.set_split("bad", ["ep_999999"])
     assert not list(ds.root.glob("*.tmp"))
     manifest = json.loads((ds.root / "manifest.json").read_text())
-    assert manifest["schema_version"] == "1.1" and len(manifest["episodes"]) == 3
+    assert manifest["schema_version"] == SCHEMA_VERSION and len(manifest["episodes"]) == 3
 
 
 def test_running_stats_merge_matches_direct():
@@ -184,7 +185,7 @@ def test_newer_major_refused_with_both_versions(episode_path):
     with pytest.raises(SchemaVersionError) as err:
         EpisodeReader(episode_path)
     msg = str(err.value)
-    assert "2.0" in msg and "1.1" in msg and str(episode_path) in msg and "schema_version" in msg
+    assert "2.0" in msg and SCHEMA_VERSION in msg and str(episode_path) in msg and "schema_version" in msg
 
 
 def test_newer_minor_refused(episode_path):
@@ -201,9 +202,9 @@ def test_older_minor_reads_and_migrates(episode_path):
     ep = EpisodeReader(episode_path)
     assert ep.version == (1, 0) and ep.events() == []
     assert ep.audio().n_samples > 0
-    assert migrate_file(episode_path) == ["1.0 -> 1.1"]
+    assert migrate_file(episode_path) == ["1.0 -> 1.1", "1.1 -> 1.2"]
     ep = EpisodeReader(episode_path)
-    assert ep.version == (1, 1) and ep.events() == []
+    assert ep.version == (1, 2) and ep.events() == []
     assert validate_episode(episode_path) == []
     assert migrate_file(episode_path) == []
 

@@ -20,7 +20,7 @@ from miccheck_data.hub._common import attrs_to_json
 from miccheck_data.hub.episodes import HubEpisodes, StreamingAudioWindows, stream_audio_windows
 from miccheck_data.hub.export import export_hf
 from miccheck_data.hub.importer import import_hf, load_config
-from miccheck_data.schema import BLOCK_GAP
+from miccheck_data.schema import BLOCK_GAP, SCHEMA_VERSION
 from miccheck_data.views import AudioWindows, PolicyFrames
 from miccheck_data.windowing import WindowSpec
 
@@ -155,8 +155,8 @@ def test_export_folder_card_and_marker(exported, mixed):
 
     header = yaml.safe_load(card.split("---")[1])
     assert {c["config_name"] for c in header["configs"]} == set(meta["configs"])
-    assert header["license"] == "cc-by-4.0" and {"miccheck", "audio", "robotics", "schema-v1.1"} <= set(header["tags"])
-    assert header["miccheck"]["schema_version"] == "1.1" and "robotics" in header["task_categories"]
+    assert header["license"] == "cc-by-4.0" and {"miccheck", "audio", "robotics", f"schema-v{SCHEMA_VERSION}"} <= set(header["tags"])
+    assert header["miccheck"]["schema_version"] == SCHEMA_VERSION and "robotics" in header["task_categories"]
     assert {d["config_name"] for d in header["dataset_info"]} == set(meta["configs"])
     assert "3 episodes" in card and "## Clocks and samples" in card
     assert meta["dataset"]["splits"] == mixed.manifest["splits"] and meta["episodes"] == 3

@@ -18,7 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .. import schema
+from .. import checksums, schema
 from ..dataset import Dataset
 from ..errors import DatasetError, SchemaVersionError
 from ..reader import check_version, decode_jpeg
@@ -196,6 +196,7 @@ def _write_episode(root: Path, row: dict, frames, frame_range, cams: dict, cam_r
                                 ("kind", [e["kind"] for e in evs]), ("data", [e["data"] for e in evs])):
                 g[key].resize(len(evs), axis=0)
                 g[key][:] = values
+        checksums.add_checksums(f)  # the events and attributes were just rewritten: checksum what is there now
     return path
 
 
