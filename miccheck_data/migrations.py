@@ -17,6 +17,7 @@ import h5py
 
 from . import checksums, schema
 from .errors import EpisodeFormatError, SchemaVersionError
+from .heapcheck import heap_hazards
 from .reader import check_version
 
 
@@ -41,6 +42,8 @@ MIGRATIONS: dict[str, tuple[str, Callable[[h5py.File], None]]] = {
 
 
 def _version_of(path: Path) -> str:
+    if heap_hazards(path):
+        raise EpisodeFormatError(path, None, "damaged global heap collection (HDF5 would hang reading it)")
     try:
         with h5py.File(path, "r", locking=False) as f:
             if f.attrs.get("schema") != schema.SCHEMA_NAME:

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import checksums, schema
 from .errors import EpisodeFormatError, SchemaVersionError
+from .heapcheck import heap_hazards
 
 __all__ = ["EpisodeReader", "AudioStream", "CameraStream", "RobotStream", "check_version"]
 
@@ -280,6 +281,10 @@ class EpisodeReader:
         self._cache: dict = {}
         if not self.path.exists():
             raise EpisodeFormatError(self.path, None, "no such file")
+        hazards = heap_hazards(self.path)  # once per reader, before HDF5 reads a variable-length item
+        if hazards:
+            raise EpisodeFormatError(self.path, None, f"damaged global heap collection at byte {hazards[0]} "
+                                                      "(HDF5 would hang reading it)")
         f = self._file
         try:
             name = f.attrs.get("schema")

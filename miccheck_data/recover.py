@@ -17,6 +17,7 @@ import numpy as np
 
 from . import checksums, schema
 from .errors import EpisodeFormatError
+from .heapcheck import heap_hazards
 
 __all__ = ["recover_partial", "recover_path", "RecoveryReport"]
 
@@ -102,6 +103,8 @@ def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> Reco
     if final.exists():
         raise EpisodeFormatError(final, None, "a finished episode with this name already exists; not overwriting")
     tmp = final.with_name(final.name + ".recovering")
+    if heap_hazards(partial):
+        raise EpisodeFormatError(partial, None, "damaged global heap collection (HDF5 would hang reading it)")
     try:
         src = h5py.File(partial, "r", locking=False)
     except OSError as exc:

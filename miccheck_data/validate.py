@@ -16,6 +16,7 @@ import numpy as np
 
 from . import checksums, schema
 from .errors import MicCheckError
+from .heapcheck import heap_hazards
 from .reader import decode_jpeg
 
 __all__ = ["Problem", "validate_episode", "validate_path"]
@@ -126,6 +127,11 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
     c = _Checker(path)
     if not path.exists():
         c.add("file", "no such file")
+        return c.problems
+    for offset in heap_hazards(path):  # before h5py touches the file: HDF5 would hang on these
+        c.add("file", f"damaged global heap collection at byte {offset} (holds JPEG frames, event strings or "
+                      "string attributes; HDF5 would hang reading it)")
+    if c.problems:
         return c.problems
     try:
         f = h5py.File(path, "r", locking=False)

@@ -1,0 +1,70 @@
+"""Find damaged HDF5 global heap collections that would make the HDF5 library hang.
+
+Variable-length data (JPEG frames, event strings, string attributes) lives in global heap
+collections (``GCOL``). When HDF5 (2.0.0 as shipped with h5py 3.16) loads a collection it walks the
+objects in it, each ``need = header + aligned size`` bytes long; an object whose index and size fields
+are both zero (a zeroed block in the file does exactly that) has ``need = 0`` and the walk never ends:
+the read hangs in C, where no Python signal can interrupt it. So every reader of an untrusted file
+walks the collections itself first, the way HDF5 would, and refuses a file whose walk cannot end.
+
+Collections are found by their signature; a candidate whose version byte is not 1 is left alone
+(HDF5 rejects those with an error, it does not hang), and so is one inside a collection already walked
+(JPEG bytes that happen to contain ``GCOL``). The scan reads the file once at C speed (``mmap.find``).
+"""
+from __future__ import annotations
+
+import mmap
+import struct
+from pathlib import Path
+
+__all__ = ["heap_hazards"]
+
+_SIGNATURE = b"GCOL"
+_HEADER = 16  # signature 4, version 1, reserved 3, collection size 8 (8-byte lengths, as h5py writes)
+_OBJECT_HEADER = 16  # heap object index 2, reference count 2, reserved 4, object size 8
+_ENDLESS = 1 << 62  # an object this large would wrap HDF5's pointer arithmetic around
+
+
+def _walk_ends(buf, start: int, size: int) -> bool:
+    """Whether HDF5's object walk over the collection at ``start`` (``size`` bytes) terminates."""
+    end = start + size
+    p = start + _HEADER
+    while p < end:
+        if p + _OBJECT_HEADER > end:
+            return True  # the tail is too small for an object: HDF5 takes it as free space
+        if p + _OBJECT_HEADER > len(buf):
+            return True  # past the end of the file: HDF5 fails to read the collection (an error, no hang)
+        idx, _nrefs, _reserved, obj_size = struct.unpack_from("<HHIQ", buf, p)
+        need = _OBJECT_HEADER + ((obj_size + 7) & ~7) if idx > 0 else obj_size
+        if need == 0 or need >= _ENDLESS:
+            return False
+        p += need
+    return True
+
+
+def heap_hazards(path: str | Path) -> list[int]:
+    """Byte offsets of the global heap collections in ``path`` whose walk would not end (empty when
+    none; also empty for an unreadable or empty file, whose errors HDF5 reports itself)."""
+    try:
+        with open(path, "rb") as fh:
+            if fh.seek(0, 2) == 0:
+                return []
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                return _scan(buf)
+    except (OSError, ValueError):
+        return []
+
+
+def _scan(buf) -> list[int]:
+    bad = []
+    covered_until = 0
+    pos = buf.find(_SIGNATURE)
+    while pos >= 0:
+        if pos >= covered_until and pos + _HEADER <= len(buf) and buf[pos + 4] == 1:
+            (size,) = struct.unpack_from("<Q", buf, pos + 8)
+            if not _walk_ends(buf, pos, size):
+                bad.append(pos)
+            elif size >= _HEADER:
+                covered_until = pos + size
+        pos = buf.find(_SIGNATURE, pos + 1)
+    return bad
