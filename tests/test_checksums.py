@@ -197,3 +197,17 @@ def test_recovery_trims_frames_to_their_checksums(tmp_path):
     assert report.streams["cameras/c"] == 5
     assert validate_episode(report.episode) == []
     assert len(EpisodeReader(report.episode).camera()) == 5
+
+
+def test_raw_camera_frames_are_checksummed_too(tmp_path):
+    p = tmp_path / "raw.h5"
+    write_episode(p, encoding="raw", size=(12, 16), seconds=0.5)
+    assert validate_episode(p) == []
+    with h5py.File(p, "r+") as f:
+        f["cameras/front/frames"][4, 3, 5, 1] ^= 1  # one bit of one pixel; raw chunks carry no Fletcher-32
+    assert _fields(validate_episode(p)) == ["cameras/front/frames[4]"]
+    with EpisodeReader(p) as r, pytest.raises(EpisodeFormatError, match=r"frames\[4\]"):
+        r.camera().frame(4)
+    _downgrade_to_1_1(p)
+    assert migrate_file(p) == ["1.1 -> 1.2"]  # the damaged pixel is now the content (validate could not see it)
+    assert validate_episode(p) == [] and EpisodeReader(p).camera().frame(4).shape == (12, 16, 3)

@@ -45,10 +45,14 @@ def test_fuzzed_episodes_are_reported_never_crash_never_hang(tmp_path):
     _audio_only(mat)
     out = tmp_path / "rows.jsonl"
     specs = [f"{rec}:" + ":".join(map(str, RECORDED)), f"{mat}:" + ":".join(map(str, AUDIO_ONLY))]
-    proc = subprocess.run([sys.executable, str(CHILD), str(out), str(SEED), *specs],
-                          capture_output=True, text=True, timeout=300)
+    try:  # a hang inside HDF5 cannot be interrupted in the child: this timeout is the last word
+        proc = subprocess.run([sys.executable, str(CHILD), str(out), str(SEED), *specs],
+                              capture_output=True, text=True, timeout=240)
+        rc, stderr = proc.returncode, proc.stderr
+    except subprocess.TimeoutExpired as exc:
+        rc, stderr = "timeout (a hang)", (exc.stderr or b"").decode(errors="replace")
     rows = [json.loads(line) for line in out.read_text().splitlines()] if out.exists() else []
-    assert proc.returncode == 0, f"child died after {len(rows)} cases (rc {proc.returncode}): {proc.stderr[-3000:]}"
+    assert rc == 0, f"child stopped after {len(rows)} cases (rc {rc}): {stderr[-3000:]}"
     assert len(rows) == sum(RECORDED) + sum(AUDIO_ONLY) >= 200
 
     changed = [r for r in rows if r["changed"]]

@@ -16,6 +16,7 @@ from miccheck_data import DatasetError
 from miccheck_data.hub.importer import import_hf
 from miccheck_data.hub.publish import resolve_token
 from miccheck_data.errors import MicCheckError
+from miccheck_data.schema import SCHEMA_VERSION
 
 from _hub_standin import HubStandin, isolate_hf
 from test_hub_roundtrip import assert_same_dataset, make_mixed_dataset
@@ -76,13 +77,13 @@ def _import(hub, repo, out, cache):
 
 def test_publish_tags_and_loads_back(hub, env, mixed, tmp_path):
     r = _publish(env, mixed.root, "lab/mixed", "--private")
-    assert "published 3 episodes" in r.stdout and "tag schema-v1.1" in r.stdout
+    assert "published 3 episodes" in r.stdout and f"tag schema-v{SCHEMA_VERSION}" in r.stdout
     repo = hub.repo("lab/mixed")
     assert repo["private"] is True
     files = hub.files("lab/mixed")
     assert {"README.md", "miccheck_export.json", ".gitattributes"} <= set(files)
     assert all(any(p.startswith(d) for p in files) for d in DATA_FILES)
-    assert hub.tags("lab/mixed") == {"schema-v1.1": hub.head("lab/mixed")}
+    assert hub.tags("lab/mixed") == {f"schema-v{SCHEMA_VERSION}": hub.head("lab/mixed")}
     msgs = [c["message"] for c in hub.commits("lab/mixed")]
     assert msgs[0] == "initial commit" and "data files" in msgs[1] and "completion marker" in msgs[2]
     assert all(auth for _, _, auth in hub.requests)  # every request carried the token
@@ -100,7 +101,7 @@ def test_publish_tags_and_loads_back(hub, env, mixed, tmp_path):
     # re-publishing the same dataset is a no-op: no commit, same tag
     n = len(hub.commits("lab/mixed"))
     _publish(env, mixed.root, "lab/mixed")
-    assert len(hub.commits("lab/mixed")) == n and hub.tags("lab/mixed") == {"schema-v1.1": hub.head("lab/mixed")}
+    assert len(hub.commits("lab/mixed")) == n and hub.tags("lab/mixed") == {f"schema-v{SCHEMA_VERSION}": hub.head("lab/mixed")}
 
 
 def test_interrupted_upload_then_retry_duplicates_nothing(hub, env, mixed, tmp_path):
@@ -128,7 +129,7 @@ def test_interrupted_upload_then_retry_duplicates_nothing(hub, env, mixed, tmp_p
     new = after[len(before):]
     assert len(new) == 1 and new[0]["added"] == ["README.md", "miccheck_export.json"]  # the data was not re-sent
     assert sum(1 for c in after if any(p.startswith("data/") for p in c["added"])) == 1
-    assert hub.tags(repo) == {"schema-v1.1": hub.head(repo)}
+    assert hub.tags(repo) == {f"schema-v{SCHEMA_VERSION}": hub.head(repo)}
     back = _import(hub, repo, tmp_path / "copy", str(tmp_path / "cache"))
     assert_same_dataset(mixed.root, back.root)
 
@@ -145,7 +146,7 @@ def test_republishing_other_data_replaces_the_old_export(hub, env, mixed, tmp_pa
     _publish(env, small.root, repo, "--revision", "dev")  # a new branch, starting from main's old export
     last = hub.commits(repo, revision="dev")[-3:]
     assert "marker removed" in last[0]["message"] and last[0]["deleted"] == ["miccheck_export.json"]
-    assert hub.head(repo) == main_head and hub.tags(repo) == {"schema-v1.1": hub.head(repo, revision="dev")}
+    assert hub.head(repo) == main_head and hub.tags(repo) == {f"schema-v{SCHEMA_VERSION}": hub.head(repo, revision="dev")}
     back = import_hf(repo, tmp_path / "copy", revision="dev", endpoint=hub.url, token="t",
                      cache_dir=str(tmp_path / "cache"), progress=False)
     assert len(back) == 1 and back.name == "small"
