@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 
 __all__ = ["CRC_NAME", "ATTRS_CRC_NAME", "crc32", "event_crc32", "attrs_crc32", "seal_attrs", "stream_groups",
-           "create_crc_dataset", "add_checksums", "text_problem"]
+           "create_crc_dataset", "add_checksums", "read_attrs", "text_problem"]
 
 CRC_NAME = "crc32"  # per-item checksum dataset beside frames / event columns
 ATTRS_CRC_NAME = "attrs_crc32"  # checksum attribute of a group's other attributes
@@ -125,6 +125,34 @@ def add_checksums(f: h5py.File) -> None:
         create_crc_dataset(g, event_crcs(g))
     for path in stream_groups(f):
         seal_attrs(f[path])
+
+
+def read_attrs(obj, *, verify: bool) -> tuple[dict, list[tuple[str, str]]]:
+    """Every attribute of ``obj`` (a group or the file) as Python values, ``attrs_crc32`` left out
+    (0-d numpy values as Python scalars, valid UTF-8 bytes as str), and what is wrong with them:
+    ``(name, problem)`` for a name or string value that is not valid UTF-8 and, with ``verify``, for a
+    missing or mismatching ``attrs_crc32``. Raises what h5py raises when they cannot be read at all."""
+    raw = {k: obj.attrs[k] for k in obj.attrs.keys()}
+    crc = attrs_crc32(obj.attrs) if verify else None
+    out, problems = {}, []
+    for key, value in raw.items():
+        if text_problem(key):
+            problems.append((repr(key), "attribute name is not valid UTF-8"))
+            continue
+        value = value.item() if hasattr(value, "item") and getattr(value, "ndim", 1) == 0 else value
+        problem = text_problem(value)
+        if problem:
+            problems.append((key, problem))
+        elif isinstance(value, bytes):
+            value = value.decode("utf-8")
+        out[key] = value
+    stored = out.pop(ATTRS_CRC_NAME, None)
+    if verify:
+        if stored is None:
+            problems.append((ATTRS_CRC_NAME, "checksum missing (required since schema 1.2)"))
+        elif not isinstance(stored, (int, np.integer)) or int(stored) != crc:
+            problems.append((ATTRS_CRC_NAME, "checksum mismatch: the attributes are damaged"))
+    return out, problems
 
 
 def text_problem(value) -> str | None:

@@ -416,29 +416,13 @@ class EpisodeReader:
         where = "" if path == "/" else f"{path}/attrs/"
         obj = self._file if path == "/" else self._group(path)
         try:
-            raw = {k: obj.attrs[k] for k in obj.attrs.keys()}
-            crc = checksums.attrs_crc32(obj.attrs) if self.verify and self.checksummed else None
+            values, problems = checksums.read_attrs(obj, verify=self.verify and self.checksummed)
         except Exception as exc:  # h5py: RuntimeError/OSError/KeyError on a damaged object header or heap
             raise EpisodeFormatError(self.path, f"{where}*" if where else "attrs", f"unreadable attributes ({exc})") from None
-        out = {}
-        for key, value in raw.items():
-            if checksums.text_problem(key):
-                raise EpisodeFormatError(self.path, f"{where}{key!r}", "attribute name is not valid UTF-8")
-            value = value.item() if hasattr(value, "item") and getattr(value, "ndim", 1) == 0 else value
-            problem = checksums.text_problem(value)
-            if problem:
-                raise EpisodeFormatError(self.path, f"{where}{key}", problem)
-            if isinstance(value, bytes):
-                value = value.decode("utf-8")
-            out[key] = value
-        stored = out.pop(checksums.ATTRS_CRC_NAME, None)
-        if crc is not None:
-            if stored is None:
-                raise EpisodeFormatError(self.path, f"{where}{checksums.ATTRS_CRC_NAME}", "checksum missing (required since schema 1.2)")
-            if int(stored) != crc:
-                raise EpisodeFormatError(self.path, f"{where}{checksums.ATTRS_CRC_NAME}" if where else checksums.ATTRS_CRC_NAME,
-                                         "checksum mismatch: the attributes are damaged")
-        return out
+        if problems:
+            key, problem = problems[0]
+            raise EpisodeFormatError(self.path, f"{where}{key}", problem)
+        return values
 
     def _item_checksums(self, path: str, n: int) -> np.ndarray | None:
         """The ``crc32`` dataset at ``path`` (uint32, ``n`` rows), or None when not verifying."""

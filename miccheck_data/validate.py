@@ -57,28 +57,13 @@ class _Checker:
         UTF-8 and the set checked against ``attrs_crc32`` (1.2); None when they cannot be read."""
         prefix = f"{where}/attrs/" if where else ""
         try:
-            raw = {k: obj.attrs[k] for k in obj.attrs.keys()}
-            crc = checksums.attrs_crc32(obj.attrs)
+            values, problems = checksums.read_attrs(obj, verify=self.checksummed)
         except Exception as exc:
             self.add(f"{prefix}*" if prefix else "attrs", f"unreadable attributes ({_short(exc)})")
             return None
-        out = {}
-        for key, value in raw.items():
-            if checksums.text_problem(key):
-                self.add(f"{prefix}{key!r}", "attribute name is not valid UTF-8")
-                continue
-            value = value.item() if hasattr(value, "item") and getattr(value, "ndim", 1) == 0 else value
-            problem = checksums.text_problem(value)
-            if problem:
-                self.add(f"{prefix}{key}", problem)
-            out[key] = value
-        stored = out.pop(checksums.ATTRS_CRC_NAME, None)
-        if self.checksummed:
-            if stored is None:
-                self.add(f"{prefix}{checksums.ATTRS_CRC_NAME}", "checksum missing (required since schema 1.2)")
-            elif not isinstance(stored, (int, np.integer)) or int(stored) != crc:
-                self.add(f"{prefix}{checksums.ATTRS_CRC_NAME}", "checksum mismatch: the attributes are damaged")
-        return out
+        for key, problem in problems:
+            self.add(f"{prefix}{key}", problem)
+        return values
 
     def crcs(self, f: h5py.File, name: str, n: int):
         """The ``crc32`` dataset ``name`` (n rows) of a 1.2 file; None for older files or when unreadable."""

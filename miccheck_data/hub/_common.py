@@ -42,7 +42,7 @@ def looks_like_repo_id(text: str) -> bool:
 
 
 def schema_tag(schema_version: str) -> str:
-    """Git tag naming the episode schema a Hub copy was written with (``schema-v1.1``)."""
+    """Git tag naming the episode schema a Hub copy was written with (``schema-v1.2``)."""
     return f"schema-v{schema_version}"
 
 
