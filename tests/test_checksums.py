@@ -211,3 +211,34 @@ def test_raw_camera_frames_are_checksummed_too(tmp_path):
     _downgrade_to_1_1(p)
     assert migrate_file(p) == ["1.1 -> 1.2"]  # the damaged pixel is now the content (validate could not see it)
     assert validate_episode(p) == [] and EpisodeReader(p).camera().frame(4).shape == (12, 16, 3)
+
+
+_HANG_PROBE = """
+import sys
+from miccheck_data import EpisodeReader, MicCheckError
+from miccheck_data.migrations import migrate_file
+from miccheck_data.validate import validate_episode
+p = sys.argv[1]
+print([pr.field + ": " + pr.problem for pr in validate_episode(p)])
+for call in (lambda: EpisodeReader(p), lambda: migrate_file(p)):
+    try:
+        call()
+        print("no error")
+    except MicCheckError as exc:
+        print("error:", exc)
+"""
+
+
+def test_zeroed_heap_collection_is_refused_not_hung(ep):
+    # HDF5 2.0 loops forever over a global heap collection whose first object has index 0 and size 0.
+    data = bytearray(ep.read_bytes())
+    with EpisodeReader(ep) as r:
+        at = data.find(r.camera().frame_bytes(3))
+    gcol = data.rfind(b"GCOL", 0, at)  # the collection holding frame 3
+    data[gcol + 16: gcol + 48] = bytes(32)
+    ep.write_bytes(bytes(data))
+    proc = subprocess.run([sys.executable, "-c", _HANG_PROBE, str(ep)], capture_output=True, text=True, timeout=60)
+    lines = proc.stdout.splitlines()
+    assert proc.returncode == 0 and len(lines) == 3, proc.stderr[-2000:]
+    assert f"damaged global heap collection at byte {gcol}" in lines[0]
+    assert all(line.startswith("error:") and "global heap" in line for line in lines[1:])
