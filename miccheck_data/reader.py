@@ -17,7 +17,7 @@ import numpy as np
 
 from . import checksums, schema
 from .errors import EpisodeFormatError, SchemaVersionError
-from .heapcheck import heap_hazards
+from .heapcheck import bad_heap_id, heap_map
 
 __all__ = ["EpisodeReader", "AudioStream", "CameraStream", "RobotStream", "check_version"]
 
@@ -155,6 +155,8 @@ class CameraStream(_Stream):
         n_frames = self._ds("frames").shape[0]
         if n_frames != len(self.time_ns):
             raise self._fail("time_ns", f"{len(self.time_ns)} times for {n_frames} frames")
+        if self.encoding == "jpeg":
+            reader._check_heap_ids(f"{self.group_path}/frames")
         # Per-frame CRC-32 (schema 1.2); None = not verified (verify=False, or an older file).
         self._crc = reader._item_checksums(f"{self.group_path}/{checksums.CRC_NAME}", n_frames)
 
@@ -281,10 +283,18 @@ class EpisodeReader:
         self._cache: dict = {}
         if not self.path.exists():
             raise EpisodeFormatError(self.path, None, "no such file")
-        hazards = heap_hazards(self.path)  # once per reader, before HDF5 reads a variable-length item
-        if hazards:
-            raise EpisodeFormatError(self.path, None, f"damaged global heap collection at byte {hazards[0]} "
+        self._heap = heap_map(self.path)  # once per reader, before HDF5 reads a variable-length item
+        if self._heap.hazards:
+            raise EpisodeFormatError(self.path, None, f"damaged global heap collection at byte {self._heap.hazards[0]} "
                                                       "(HDF5 would hang reading it)")
+        try:
+            self._open_checked(allow_partial)
+        except BaseException:
+            self.close()  # a refused file must not stay open: HDF5 would hand the stale handle to the next open
+            raise
+
+    def _open_checked(self, allow_partial: bool) -> None:
+        """Open the file and read and check the root attributes and stream names (part of __init__)."""
         f = self._file
         try:
             name = f.attrs.get("schema")
@@ -314,6 +324,8 @@ class EpisodeReader:
             raise EpisodeFormatError(self.path, str(exc.args[0]), "required root attribute missing") from None
         except json.JSONDecodeError:
             raise EpisodeFormatError(self.path, "labels", "labels attribute is not valid JSON") from None
+        if not isinstance(self.labels, dict):
+            raise EpisodeFormatError(self.path, "labels", "labels attribute is not a JSON object")
         if not allow_partial and not bool(self.attrs.get("complete", False)):
             raise EpisodeFormatError(self.path, "complete", "episode was not closed (run `miccheck recover`)")
         self.success = self.attrs.get("success")
@@ -424,6 +436,12 @@ class EpisodeReader:
             raise EpisodeFormatError(self.path, f"{where}{key}", problem)
         return values
 
+    def _check_heap_ids(self, path: str) -> None:
+        """Refuse a variable-length dataset with a damaged heap id before HDF5 reads it (heapcheck.py)."""
+        i = bad_heap_id(self._dataset(path), self._heap)
+        if i is not None:
+            raise EpisodeFormatError(self.path, f"{path}[{i}]", "damaged heap id (points outside the file's heap)")
+
     def _item_checksums(self, path: str, n: int) -> np.ndarray | None:
         """The ``crc32`` dataset at ``path`` (uint32, ``n`` rows), or None when not verifying."""
         if not (self.verify and self.checksummed):
@@ -474,6 +492,8 @@ class EpisodeReader:
                 self._cache["events"] = []  # 1.0 layout: the events stream did not exist yet
             else:
                 self._attrs("events")
+                self._check_heap_ids("events/kind")
+                self._check_heap_ids("events/data")
                 times = self._read_small("events/time_ns")
                 kinds = self._read_small("events/kind")
                 datas = self._read_small("events/data")

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import checksums, schema
 from .errors import MicCheckError
-from .heapcheck import heap_hazards
+from .heapcheck import HeapMap, bad_heap_id, heap_map
 from .reader import decode_jpeg
 
 __all__ = ["Problem", "validate_episode", "validate_path"]
@@ -48,6 +48,7 @@ class _Checker:
         self.path = path
         self.problems: list[Problem] = []
         self.checksummed = False  # schema >= 1.2: per-item checksums and attrs_crc32 are required
+        self.heap = HeapMap()  # global heap collections found in the file (heapcheck.py)
 
     def add(self, field: str, problem: str, level: str = "error") -> None:
         self.problems.append(Problem(str(self.path), field, problem, level))
@@ -64,6 +65,13 @@ class _Checker:
         for key, problem in problems:
             self.add(f"{prefix}{key}", problem)
         return values
+
+    def heap_ids_ok(self, f: h5py.File, name: str) -> bool:
+        """False (and a problem) when a variable-length dataset has a heap id HDF5 must not follow."""
+        i = bad_heap_id(f[name], self.heap)
+        if i is not None:
+            self.add(f"{name}[{i}]", "damaged heap id (points outside the file's heap)")
+        return i is None
 
     def crcs(self, f: h5py.File, name: str, n: int):
         """The ``crc32`` dataset ``name`` (n rows) of a 1.2 file; None for older files or when unreadable."""
@@ -113,7 +121,8 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
     if not path.exists():
         c.add("file", "no such file")
         return c.problems
-    for offset in heap_hazards(path):  # before h5py touches the file: HDF5 would hang on these
+    c.heap = heap_map(path)
+    for offset in c.heap.hazards:  # before h5py touches the file: HDF5 would hang on these
         c.add("file", f"damaged global heap collection at byte {offset} (holds JPEG frames, event strings or "
                       "string attributes; HDF5 would hang reading it)")
     if c.problems:
@@ -290,6 +299,8 @@ def _check_camera(c: _Checker, f: h5py.File, g: str, decode: bool) -> None:
     elif ds.dtype.kind != "O":
         c.add(f"{g}/frames", f"expected variable-length JPEG bytes, found {ds.dtype}")
         return
+    elif not c.heap_ids_ok(f, f"{g}/frames"):
+        return
     crc = c.crcs(f, f"{g}/{checksums.CRC_NAME}", ds.shape[0])
     if crc is None and (enc == "raw" or not decode):
         return  # nothing per frame to check (raw frames without checksums: only their chunks' own checks)
@@ -340,6 +351,9 @@ def _check_robot(c: _Checker, f: h5py.File) -> None:
 
 
 def _check_events(c: _Checker, f: h5py.File) -> None:
+    for name in ("events/kind", "events/data"):
+        if name in f and isinstance(f[name], h5py.Dataset) and not c.heap_ids_ok(f, name):
+            return
     t = c.read(f, "events/time_ns")
     kinds = c.read(f, "events/kind")
     data = c.read(f, "events/data")

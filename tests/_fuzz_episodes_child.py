@@ -140,11 +140,14 @@ def run_base(spec: str, rng: random.Random, log) -> None:
     data = base.read_bytes()
     original = digest(base, verify=True)
     assert digest(base, verify=False) == original and not errors(validate_episode(base))
-    case = base.with_name("case.h5")
-    for kind, what, blob in corruptions(data, chunk_mask(base), rng, [int(c) for c in counts]):
+    for n, (kind, what, blob) in enumerate(corruptions(data, chunk_mask(base), rng, [int(c) for c in counts])):
+        # A new name for every copy: HDF5 hands a file still open in this process (a leaked handle)
+        # to the next open of the same name, which would judge the previous copy again.
+        case = base.with_name(f"case_{n:04d}.h5")
         case.write_bytes(blob)
         t = time.monotonic()
         row = judge(case, original)
+        case.unlink()
         row.update(base=base.name, kind=kind, what=what, seconds=round(time.monotonic() - t, 3))
         log.write(json.dumps(row) + "\n")
         log.flush()  # a killed child still tells where it was

@@ -242,3 +242,15 @@ def test_zeroed_heap_collection_is_refused_not_hung(ep):
     assert proc.returncode == 0 and len(lines) == 3, proc.stderr[-2000:]
     assert f"damaged global heap collection at byte {gcol}" in lines[0]
     assert all(line.startswith("error:") and "global heap" in line for line in lines[1:])
+
+
+def test_a_refused_file_is_not_left_open(ep):
+    with h5py.File(ep, "r+") as f:
+        f.move("audio/pin_mic", "audio/bad name")
+    with pytest.raises(EpisodeFormatError) as err:
+        EpisodeReader(ep)
+    # err keeps the refused reader alive; had it kept its handle, HDF5 would refuse this open
+    # ("already open for read-only") or hand the stale handle to the next reader of this path.
+    with h5py.File(ep, "r+") as f:
+        f.move("audio/bad name", "audio/pin_mic")
+    assert "bad name" in str(err.value) and EpisodeReader(ep).audio_names == ["pin_mic"]
