@@ -439,6 +439,9 @@ class EpisodeReader:
     def _check_heap_ids(self, path: str) -> None:
         """Refuse a variable-length dataset with a damaged heap id before HDF5 reads it (heapcheck.py)."""
         i = bad_heap_id(self._dataset(path), self._heap)
+        if i is not None:  # scan again: a live .partial read with allow_partial may have grown since
+            self._heap = heap_map(self.path)
+            i = bad_heap_id(self._dataset(path), self._heap)
         if i is not None:
             raise EpisodeFormatError(self.path, f"{path}[{i}]", "damaged heap id (points outside the file's heap)")
 

@@ -140,8 +140,8 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
             if not c.checksummed:
                 c.add("schema_version", f"schema {f.attrs.get('schema_version')} has no checksums: damage to frames, "
                       "events and attributes cannot be detected (`miccheck migrate` adds them)", level="note")
-            for path in checksums.stream_groups(f)[1:]:
-                c.attrs(f[path], path)
+            for group in checksums.stream_groups(f)[1:]:  # the root's attributes: _check_root
+                c.attrs(f[group], group)
             for name in _keys(c, f, "audio"):
                 _check_audio(c, f, f"audio/{name}")
             for name in _keys(c, f, "cameras"):
