@@ -329,6 +329,12 @@ class EpisodeReader:
         if not allow_partial and not bool(self.attrs.get("complete", False)):
             raise EpisodeFormatError(self.path, "complete", "episode was not closed (run `miccheck recover`)")
         self.success = self.attrs.get("success")
+        try:
+            top = list(f.keys())
+        except Exception as exc:
+            raise EpisodeFormatError(self.path, "/", f"unreadable root group ({exc})") from None
+        for name, problem in schema.top_group_problems(top, self.version):
+            raise EpisodeFormatError(self.path, name, problem)
         self.audio_names = self._stream_names("audio")
         self.camera_names = self._stream_names("cameras")
         try:

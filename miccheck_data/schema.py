@@ -94,6 +94,20 @@ def attr_has_type(value, typ) -> bool:
 
 CAMERA_ENCODINGS = ("jpeg", "raw")
 
+# Top-level groups: name -> schema version from which it is required (None: optional). No others exist.
+TOP_GROUPS = {"audio": (1, 0), "cameras": (1, 0), "robot": None, "events": (1, 1)}
+
+
+def top_group_problems(names, version: tuple[int, int]) -> list[tuple[str, str]]:
+    """``(group, problem)`` for every top-level group of a file of ``version`` that is unknown or
+    missing (a damaged link name shows up as both)."""
+    out = [(repr(n) if not str(n).isprintable() else str(n), "unknown group (not in the schema)")
+           for n in sorted(names) if n not in TOP_GROUPS]
+    for name, since in TOP_GROUPS.items():
+        if since is not None and version >= since and name not in names:
+            out.append((name, "missing group" + (f" (required since schema {since[0]}.{since[1]})" if since > (1, 0) else "")))
+    return out
+
 # Names that become file names (episode ids) or HDF5 group names (streams). Every id or name that
 # comes from outside (an export, a Hub repo, a manifest, a label, a user) is checked here before use:
 # one path component, no separators, no NUL, no leading dot (so never "." or ".."), printable ASCII.

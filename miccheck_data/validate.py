@@ -47,6 +47,7 @@ class _Checker:
     def __init__(self, path: Path):
         self.path = path
         self.problems: list[Problem] = []
+        self.version = (schema.SCHEMA_MAJOR, 0)  # the file's schema version, once _check_root read it
         self.checksummed = False  # schema >= 1.2: per-item checksums and attrs_crc32 are required
         self.heap = HeapMap()  # global heap collections found in the file (heapcheck.py)
 
@@ -140,6 +141,8 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
             if not c.checksummed:
                 c.add("schema_version", f"schema {f.attrs.get('schema_version')} has no checksums: damage to frames, "
                       "events and attributes cannot be detected (`miccheck migrate` adds them)", level="note")
+            for name, problem in schema.top_group_problems(list(f.keys()), c.version):
+                c.add(name, problem)
             for group in checksums.stream_groups(f)[1:]:  # the root's attributes: _check_root
                 c.attrs(f[group], group)
             for name in _keys(c, f, "audio"):
@@ -150,8 +153,6 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
                 _check_robot(c, f)
             if "events" in f:
                 _check_events(c, f)
-            elif f.attrs.get("schema_version") == schema.SCHEMA_VERSION:
-                c.add("events", "missing (required since schema 1.1)")
     except Exception as exc:  # anything h5py throws on a damaged file
         c.add("file", f"damaged HDF5 structure ({_short(exc)})")
     return c.problems
@@ -159,8 +160,7 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
 
 def _keys(c: _Checker, f: h5py.File, group: str) -> list[str]:
     if group not in f:
-        c.add(group, "missing group")
-        return []
+        return []  # reported by schema.top_group_problems
     try:
         names = sorted(f[group].keys())
     except Exception as exc:
@@ -191,7 +191,8 @@ def _check_root(c: _Checker, f: h5py.File) -> None:
     if major != schema.SCHEMA_MAJOR or minor > schema.SCHEMA_MINOR:
         c.add("schema_version", f"file is schema {major}.{minor}; this library reads {schema.SCHEMA_MAJOR}.0 to {schema.SCHEMA_VERSION}")
         return
-    c.checksummed = (major, minor) >= checksums.FIRST_VERSION
+    c.version = (major, minor)
+    c.checksummed = c.version >= checksums.FIRST_VERSION
     a = c.attrs(f, "")
     if a is None:
         return

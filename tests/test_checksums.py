@@ -254,3 +254,16 @@ def test_a_refused_file_is_not_left_open(ep):
     with h5py.File(ep, "r+") as f:
         f.move("audio/bad name", "audio/pin_mic")
     assert "bad name" in str(err.value) and EpisodeReader(ep).audio_names == ["pin_mic"]
+
+
+def test_renamed_top_level_group_is_refused(ep):
+    # One flipped byte in a link name: the robot stream must not silently disappear.
+    with h5py.File(ep, "r+") as f:
+        f.move("robot", "rpbot")
+    assert _fields(validate_episode(ep)) == ["rpbot"]
+    with pytest.raises(EpisodeFormatError, match="unknown group"):
+        EpisodeReader(ep)
+    with h5py.File(ep, "r+") as f:
+        f.move("rpbot", "robot")
+        f.move("cameras", "cbmeras")
+    assert {"cameras", "cbmeras"} <= set(_fields(validate_episode(ep)))
