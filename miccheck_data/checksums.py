@@ -21,6 +21,8 @@ import zlib
 import h5py
 import numpy as np
 
+from . import schema
+
 __all__ = ["CRC_NAME", "ATTRS_CRC_NAME", "crc32", "event_crc32", "attrs_crc32", "seal_attrs", "stream_groups",
            "create_crc_dataset", "add_checksums", "read_attrs", "text_problem"]
 
@@ -83,11 +85,12 @@ def seal_attrs(obj) -> None:
 
 
 def stream_groups(f: h5py.File) -> list[str]:
-    """Paths of the objects that carry ``attrs_crc32``: the root ("/") and every stream group."""
+    """Paths of the objects that carry ``attrs_crc32``: the root ("/") and every stream group
+    (groups whose name is not a valid stream name are left out: validate reports those)."""
     out = ["/"]
     for top in ("audio", "cameras"):
         if top in f:
-            out += [f"{top}/{name}" for name in f[top]]
+            out += [f"{top}/{name}" for name in f[top] if schema.is_stream_name(name)]
     out += [top for top in ("robot", "events") if top in f]
     return out
 

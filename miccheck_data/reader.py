@@ -420,13 +420,13 @@ class EpisodeReader:
     def _stream_names(self, top: str) -> list[str]:
         """Sorted stream names of ``audio``/``cameras``, each checked with ``schema.is_stream_name``."""
         try:
-            names = sorted(self._file[top].keys()) if top in self._file else []
+            names = list(self._file[top].keys()) if top in self._file else []
         except Exception as exc:
             raise EpisodeFormatError(self.path, top, f"unreadable group ({exc})") from None
-        for name in names:
+        for name in names:  # h5py gives a name that is not UTF-8 as bytes
             if not schema.is_stream_name(name):
                 raise EpisodeFormatError(self.path, f"{top}/{name!r}", "not a valid stream name (damaged group name?)")
-        return names
+        return sorted(names)
 
     def _attrs(self, path: str) -> dict:
         """Every attribute of the group at ``path`` as Python values (``attrs_crc32`` left out), each

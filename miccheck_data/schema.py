@@ -100,9 +100,9 @@ TOP_GROUPS = {"audio": (1, 0), "cameras": (1, 0), "robot": None, "events": (1, 1
 
 def top_group_problems(names, version: tuple[int, int]) -> list[tuple[str, str]]:
     """``(group, problem)`` for every top-level group of a file of ``version`` that is unknown or
-    missing (a damaged link name shows up as both)."""
-    out = [(repr(n) if not str(n).isprintable() else str(n), "unknown group (not in the schema)")
-           for n in sorted(names) if n not in TOP_GROUPS]
+    missing (a damaged link name shows up as both; h5py gives a name that is not UTF-8 as bytes)."""
+    out = [(n if isinstance(n, str) and n.isprintable() else repr(n), "unknown group (not in the schema)")
+           for n in sorted(names, key=repr) if n not in TOP_GROUPS]
     for name, since in TOP_GROUPS.items():
         if since is not None and version >= since and name not in names:
             out.append((name, "missing group" + (f" (required since schema {since[0]}.{since[1]})" if since > (1, 0) else "")))

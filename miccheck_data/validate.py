@@ -162,14 +162,14 @@ def _keys(c: _Checker, f: h5py.File, group: str) -> list[str]:
     if group not in f:
         return []  # reported by schema.top_group_problems
     try:
-        names = sorted(f[group].keys())
+        names = sorted(f[group].keys(), key=repr)  # h5py gives a name that is not UTF-8 as bytes
     except Exception as exc:
         c.add(group, f"unreadable group ({_short(exc)})")
         return []
     for name in names:
         if not schema.is_stream_name(name):
             c.add(f"{group}/{name!r}", "not a valid stream name (damaged group name?)")
-    return [n for n in names if schema.is_stream_name(n)]
+    return sorted(n for n in names if schema.is_stream_name(n))
 
 
 def _check_root(c: _Checker, f: h5py.File) -> None:

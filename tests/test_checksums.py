@@ -267,3 +267,13 @@ def test_renamed_top_level_group_is_refused(ep):
         f.move("rpbot", "robot")
         f.move("cameras", "cbmeras")
     assert {"cameras", "cbmeras"} <= set(_fields(validate_episode(ep)))
+
+
+def test_group_name_that_is_not_utf8(ep):
+    with h5py.File(ep, "r+") as f:
+        f.move("cameras", b"c\xc7meras")  # the byte a fuzzed copy had; h5py lists it as bytes
+        f.move("audio/pin_mic", b"audio/pin_m\xffc")
+    fields = _fields(validate_episode(ep))
+    assert "b'c\\xc7meras'" in fields and "cameras" in fields and "audio/b'pin_m\\xffc'" in fields
+    with pytest.raises(EpisodeFormatError, match="unknown group"):
+        EpisodeReader(ep)
