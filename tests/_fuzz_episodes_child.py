@@ -38,7 +38,7 @@ def _alarm(signum, frame):
 
 
 def digest(path: Path, verify: bool) -> str:
-    """SHA-256 over everything the reader returns for the file."""
+    """SHA-256 over everything the reader returns for the file (and its ``summary``, which ``info`` prints)."""
     h = hashlib.sha256()
 
     def put(*items):
@@ -63,6 +63,9 @@ def digest(path: Path, verify: bool) -> str:
             put(r.joint_names, r.action_names, r.state_units, r.action_units, r.time_ns, r.state(), r.action())
         for e in ep.events():
             put(e.time_ns, e.kind, json.dumps(e.data, sort_keys=True))
+        summary = ep.summary()  # what `miccheck info` prints
+        summary.pop("path")
+        put(json.dumps(summary, sort_keys=True, default=str))
     return h.hexdigest()
 
 
