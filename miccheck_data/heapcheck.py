@@ -10,7 +10,8 @@ walks the collections itself first, the way HDF5 would, and refuses a file whose
 
 Collections are found by their signature; a candidate whose version byte is not 1 is left alone
 (HDF5 rejects those with an error, it does not hang), and so is one inside a collection already walked
-(JPEG bytes that happen to contain ``GCOL``). The scan reads the file once at C speed (``mmap.find``).
+(JPEG bytes that happen to contain ``GCOL``): the search goes on after its end, so the scan reads
+the bytes outside collections at C speed (``mmap.find``) and only the object headers inside them.
 
 Each item of a variable-length dataset is a 16-byte heap id in the dataset's chunks (which carry no
 checksum: HDF5 allows no filter on them): length, collection address, object index. A damaged id
@@ -34,21 +35,22 @@ _ENDLESS = 1 << 62  # an object this large would wrap HDF5's pointer arithmetic 
 _HEAP_ID = 16  # a variable-length item in a chunk: length 4, collection address 8, object index 4
 
 
-def _walk_ends(buf, start: int, size: int) -> bool:
-    """Whether HDF5's object walk over the collection at ``start`` (``size`` bytes) terminates."""
+def _walk(buf, start: int, size: int) -> int | None:
+    """Walk the objects of the collection at ``start`` (``size`` bytes) the way HDF5 does: None when
+    the walk would never end, else where it stopped (``start + size`` for an intact collection)."""
     end = start + size
     p = start + _HEADER
     while p < end:
         if p + _OBJECT_HEADER > end:
-            return True  # the tail is too small for an object: HDF5 takes it as free space
+            return end  # the tail is too small for an object: HDF5 takes it as free space
         if p + _OBJECT_HEADER > len(buf):
-            return True  # past the end of the file: HDF5 fails to read the collection (an error, no hang)
+            return p  # past the end of the file: HDF5 fails to read the collection (an error, no hang)
         idx, _nrefs, _reserved, obj_size = struct.unpack_from("<HHIQ", buf, p)
         need = _OBJECT_HEADER + ((obj_size + 7) & ~7) if idx > 0 else obj_size
         if need == 0 or need >= _ENDLESS:
-            return False
+            return None
         p += need
-    return True
+    return p
 
 
 @dataclass(frozen=True)
@@ -79,17 +81,19 @@ def heap_hazards(path: str | Path) -> list[int]:
 
 def _scan(buf) -> HeapMap:
     bad, found = [], {}
-    covered_until = 0
     pos = buf.find(_SIGNATURE)
     while pos >= 0:
-        if pos >= covered_until and pos + _HEADER <= len(buf) and buf[pos + 4] == 1:
+        after = pos + 1
+        if pos + _HEADER <= len(buf) and buf[pos + 4] == 1:
             (size,) = struct.unpack_from("<Q", buf, pos + 8)
-            if not _walk_ends(buf, pos, size):
+            stop = _walk(buf, pos, size)
+            if stop is None:
                 bad.append(pos)
             elif size >= _HEADER:
-                covered_until = pos + size
                 found[pos] = size
-        pos = buf.find(_SIGNATURE, pos + 1)
+                if stop == pos + size <= len(buf):  # intact: its objects tile it exactly
+                    after = stop  # skip them (JPEG bytes may contain the signature)
+        pos = buf.find(_SIGNATURE, after)
     return HeapMap(tuple(bad), found)
 
 
