@@ -110,16 +110,17 @@ def cmd_recover(args) -> int:
 
 
 def cmd_migrate(args) -> int:
-    from .migrations import migrate_file
+    from .migrations import migrate_path
 
     for p in args.paths:
-        if not Path(p).is_file():
-            raise MicCheckError(p, None, "no such file" if not Path(p).exists() else "not an episode file (a folder)")
+        if not Path(p).exists():
+            raise MicCheckError(p, None, "no such file or folder")
         try:
-            steps = migrate_file(p)
+            done = migrate_path(p)
         except (OSError, RuntimeError) as exc:  # h5py cannot open or read it
             raise EpisodeFormatError(p, None, f"not a readable HDF5 episode file ({str(exc).splitlines()[0][:200]})") from None
-        print(f"{p}: " + (", ".join(steps) if steps else "already current"))
+        for f, steps in done:
+            print(f"{f}: " + (", ".join(steps) if steps else "already current"))
     return 0
 
 
@@ -144,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", help="a .partial file or a dataset folder")
     p.set_defaults(func=cmd_recover)
 
-    p = sub.add_parser("migrate", help="upgrade episode files to the current schema version")
+    p = sub.add_parser("migrate", help="upgrade episode files (or a dataset's episodes) to the current schema version")
     p.add_argument("paths", nargs="+")
     p.set_defaults(func=cmd_migrate)
 

@@ -16,7 +16,7 @@ from typing import Callable
 import h5py
 
 from . import checksums, schema
-from .errors import EpisodeFormatError, SchemaVersionError
+from .errors import EpisodeFormatError, MicCheckError, SchemaVersionError
 from .heapcheck import heap_hazards
 from .reader import check_version
 
@@ -93,3 +93,43 @@ def migrate_file(path: str | Path) -> list[str]:
     finally:
         Path(tmp).unlink(missing_ok=True)
     return steps
+
+
+def migrate_path(path: str | Path) -> list[tuple[Path, list[str]]]:
+    """Upgrade an episode file, or every listed episode of a dataset folder; returns (file, steps).
+
+    A migration rewrites a file in place, so an episode that belongs to a dataset gets its manifest
+    entry (size, SHA-256) recorded afresh, or ``validate`` would call the file swapped.
+    """
+    from .dataset import Dataset
+
+    path = Path(path)
+    if path.is_dir():
+        ds = Dataset.open(path)
+        files = [(e["episode_id"], ds.episode_path(e)) for e in ds.entries]
+    else:
+        ds, files = _dataset_of(path), [(None, path)]
+    done, changed = [], []
+    for episode_id, p in files:
+        steps = migrate_file(p)
+        done.append((p, steps))
+        if steps and ds is not None:
+            changed.append(episode_id or p.stem)
+    if changed:
+        ds.refresh_entries(changed)
+    return done
+
+
+def _dataset_of(path: Path):
+    """The Dataset whose manifest lists episode file ``path``, else None."""
+    from .dataset import Dataset
+
+    root = path.parent.parent
+    if path.parent.name != schema.EPISODES_DIR or not Dataset.is_dataset(root):
+        return None
+    try:
+        ds = Dataset.open(root)
+    except MicCheckError:
+        return None  # a damaged manifest: migrating the file is still right; validate reports the rest
+    listed = {ds.root / e["file"] for e in ds.entries if isinstance(e.get("file"), str)}
+    return ds if (ds.root / schema.EPISODES_DIR / path.name) in listed else None

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -184,11 +186,48 @@ def recover_partial(partial: str | Path, *, remove_partial: bool = True) -> Reco
         os.close(lock)
 
 
-def _rebuild(partial: Path, final: Path, remove_partial: bool) -> RecoveryReport:
+def _rebuild_in_child(partial: Path, final: Path, remove_partial: bool) -> RecoveryReport:
+    """Rebuild a ``.partial`` whose global heap holds a collection HDF5 cannot walk (see heapcheck.py).
+
+    A flush cut short by a full disk leaves one: a collection allocated for rows that were never
+    committed. Recovery keeps only committed rows, which live in intact collections, so HDF5 never
+    loads it; but a zeroed block can also hit a collection that kept data or attributes use, and then
+    HDF5 loops forever in C. So such a file is rebuilt in a child process under a time limit.
+    """
+    limit_s = 60 + partial.stat().st_size / 5e6
+    code = "from miccheck_data.recover import _child_main; _child_main()"
+    try:
+        r = subprocess.run([sys.executable, "-c", code, str(partial), str(final), str(int(remove_partial))],
+                           capture_output=True, text=True, timeout=limit_s)
+    except subprocess.TimeoutExpired:
+        final.with_name(final.name + ".recovering").unlink(missing_ok=True)
+        raise EpisodeFormatError(partial, None, "damaged global heap collection: HDF5 hangs reading it "
+                                                f"(recovery stopped after {limit_s:.0f} s)") from None
+    try:
+        out = json.loads(r.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        raise EpisodeFormatError(partial, None, f"recovery failed (exit {r.returncode}): "
+                                                f"{r.stderr.strip()[-300:]}") from None
+    if "error" in out:
+        raise EpisodeFormatError(partial, None, out["error"])
+    return RecoveryReport(partial, Path(out["episode"]), out["kept_s"], out["streams"], note=out["note"])
+
+
+def _child_main() -> None:
+    """Entry of :func:`_rebuild_in_child`: rebuild, print the report as one JSON line."""
+    partial, final, remove = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
+    try:
+        r = _rebuild(partial, final, remove, guarded=True)
+        print(json.dumps({"episode": str(r.episode), "kept_s": r.kept_s, "streams": r.streams, "note": r.note}))
+    except EpisodeFormatError as exc:
+        print(json.dumps({"error": exc.problem if exc.path == str(partial) else str(exc)}))
+
+
+def _rebuild(partial: Path, final: Path, remove_partial: bool, *, guarded: bool = False) -> RecoveryReport:
     tmp = final.with_name(final.name + ".recovering")
     tmp.unlink(missing_ok=True)  # left by a recover killed mid-copy; we hold the partial's lock
-    if heap_hazards(partial):
-        raise EpisodeFormatError(partial, None, "damaged global heap collection (HDF5 would hang reading it)")
+    if not guarded and heap_hazards(partial):
+        return _rebuild_in_child(partial, final, remove_partial)
     try:
         src = h5py.File(partial, "r", locking=False)
     except OSError as exc:

@@ -277,3 +277,27 @@ def test_group_name_that_is_not_utf8(ep):
     assert "b'c\\xc7meras'" in fields and "cameras" in fields and "audio/b'pin_m\\xffc'" in fields
     with pytest.raises(EpisodeFormatError, match="unknown group"):
         EpisodeReader(ep)
+
+
+def test_migrating_a_dataset_records_its_entries_afresh(small_dataset):
+    from miccheck_data.validate import validate_path
+
+    root = small_dataset.root
+    files = [small_dataset.episode_path(e) for e in small_dataset.entries]
+    for p in files:
+        _downgrade_to_1_1(p)
+    # the files changed under the manifest (as an old dataset's files differ from what 1.2 writes)
+    small_dataset.refresh_entries()
+    assert errors(validate_path(root)) == []
+    proc = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "migrate", str(root)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("1.1 -> 1.2") == len(files)
+    assert validate_path(root) == []  # no "size/sha256 differs": the entries were recorded afresh
+    one = files[0]
+    _downgrade_to_1_1(one)
+    small_dataset.refresh_entries([one.stem])
+    proc = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "migrate", str(one)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "1.1 -> 1.2" in proc.stdout, proc.stderr
+    assert validate_path(root) == []

@@ -328,9 +328,12 @@ def test_every_manifest_problem_is_listed(base, tmp_path):
 def test_file_changed_in_place_shows_until_refreshed(base, tmp_path):
     import h5py
 
+    from miccheck_data import checksums
+
     root = _make(base, tmp_path, lambda root: None)
     with h5py.File(root / "episodes" / "ep_000001.h5", "r+") as f:  # like a migration: same episode, new bytes
         f.attrs["notes"] = "migrated"
+        checksums.seal_attrs(f)  # an intended change keeps the episode's own checksums right
     assert [p.field for p in validate_path(root)] in (["manifest size"], ["manifest sha256"])
     ds = Dataset.open(root)
     (fresh,) = ds.refresh_entries(["ep_000001"])
