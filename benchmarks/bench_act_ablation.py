@@ -1,14 +1,14 @@
 """The paper's ablation in simulation: ACT vision+audio vs vision-only on the same 20 sound-sorting
 demonstrations (10 per condition), both evaluated closed-loop. Prints the table and the time taken.
 
-    python benchmarks/bench_act_ablation.py [--steps 12000] [--episodes 10] [--out runs/ablation]
+    python benchmarks/bench_act_ablation.py [--preset sound-sorting] [--episodes 10] [--out runs/ablation]
 
-Defaults are the configuration of the reported table: 1.0 s of audio in 5 tokens (5 x 0.2 s frames),
-frames drawn by chunk acceleration (oversample_motion 3: without it the policy never learned the shake),
-evaluated executing 40 of each chunk's 50 actions (chosen on scene sets 4000 and 5000, which the rows
-do not use) and whole chunks, each on three sets of unseen scenes (seeds 1000, 2000, 3000; one set of
-10 + 10 episodes swings by +-0.15, so rows pool the three). `--eval-only` re-evaluates the runs already
-in --out.
+The recipe is the preset's (``miccheck_models/act/presets.py``; default ``sound-sorting``, the
+configuration of the reported table): every training flag left out is the preset's value, resolved by
+``ACTTrainConfig.from_preset`` exactly as ``miccheck train act --preset NAME`` resolves it. Each run is
+evaluated executing the preset's actions per chunk and whole chunks, each on three sets of unseen
+scenes (seeds 1000, 2000, 3000; one set of 10 + 10 episodes swings by +-0.15, so rows pool the three).
+`--eval-only` re-evaluates the runs already in --out.
 """
 from __future__ import annotations
 
@@ -17,38 +17,59 @@ import json
 import time
 from pathlib import Path
 
-import miccheck_data
-
-miccheck_data.allow_openmp_spinning()  # before torch loads: training has the cores (2x faster)
-from miccheck_data import Dataset  # noqa: E402
-from miccheck_data.sim.sound_sorting import write_demonstrations  # noqa: E402
-from miccheck_models.act.evaluate import evaluate_act_sim  # noqa: E402
-from miccheck_models.act.train import ACTTrainConfig, train_act  # noqa: E402
+from miccheck_data.openmp import set_openmp_wait_policy
 
 
-def main() -> None:
+def parse_args(argv=None) -> argparse.Namespace:
+    from miccheck_models.act.presets import PRESETS
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("runs/ablation"))
+    ap.add_argument("--preset", choices=tuple(PRESETS), default="sound-sorting")
     ap.add_argument("--demos", type=int, default=20)
-    ap.add_argument("--steps", type=int, default=12000)
-    ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per condition")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--audio-window", type=float, default=1.0, help="seconds of audio per observation (paper: 0.2)")
-    ap.add_argument("--audio-tokens", type=int, default=5, help="tokens the audio window is split into")
-    ap.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
-    ap.add_argument("--oversample-motion", type=float, default=3.0, help="see ACTTrainConfig.oversample_motion")
-    ap.add_argument("--paired-scenes", action="store_true",
-                    help="demonstrate each scene once per condition (write_demonstrations(paired=True))")
-    ap.add_argument("--image-shift", type=int, default=0, help="see ACTTrainConfig.image_shift_px")
+    g = ap.add_argument_group("preset overrides (default: the preset's value)")
+    g.add_argument("--steps", type=int)
+    g.add_argument("--batch-size", type=int)
+    g.add_argument("--audio-window", type=float, help="seconds of audio per observation")
+    g.add_argument("--audio-tokens", type=int, help="tokens the audio window is split into")
+    g.add_argument("--oversample-motion", type=float, help="see ACTTrainConfig.oversample_motion")
+    x = ap.add_argument_group("experiments no preset uses")
+    x.add_argument("--state-velocity", action="store_true", help="joint velocities in the state")
+    x.add_argument("--paired-scenes", action="store_true",
+                   help="demonstrate each scene once per condition (write_demonstrations(paired=True))")
+    x.add_argument("--image-shift", type=int, default=0, help="see ACTTrainConfig.image_shift_px")
     ap.add_argument("--temporal-ensemble", type=float, default=None, help="evaluate with ACT temporal ensembling")
-    ap.add_argument("--n-action-steps", type=int, nargs="+", default=[40, 50],
-                    help="evaluate each trained policy executing this many actions per chunk (several: one row each)")
+    ap.add_argument("--n-action-steps", type=int, nargs="+", default=None,
+                    help="evaluate each trained policy executing this many actions per chunk (several: one row "
+                         "each; default: the preset's and whole chunks)")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm of the ablation")
     ap.add_argument("--eval-seeds", type=int, nargs="+", default=[1000, 2000, 3000],
                     help="scene sets for the closed-loop evaluation (each: --episodes per condition); rows pool them")
     ap.add_argument("--eval-only", action="store_true", help="evaluate the runs already in --out, do not train")
-    args = ap.parse_args()
+    return ap.parse_args(argv)
+
+
+def train_config(args: argparse.Namespace, use_audio: bool):
+    """The ``ACTTrainConfig`` of one arm: the preset plus the flags given."""
+    from miccheck_models.act.train import ACTTrainConfig
+
+    return ACTTrainConfig.from_preset(args.preset, steps=args.steps, batch_size=args.batch_size,
+                                      audio_window_s=args.audio_window, audio_tokens=args.audio_tokens,
+                                      oversample_motion=args.oversample_motion, use_audio=use_audio,
+                                      seed=args.seed, state_velocity=args.state_velocity,
+                                      image_shift_px=args.image_shift)
+
+
+def main() -> None:
+    set_openmp_wait_policy(None)  # before torch loads: training has the cores (2x faster than passive)
+    args = parse_args()
+    from miccheck_data import Dataset
+    from miccheck_data.sim.sound_sorting import write_demonstrations
+    from miccheck_models.act.evaluate import evaluate_act_sim
+    from miccheck_models.act.train import train_act
+
     data = args.out / "demos"
     if not Dataset.is_dataset(data):
         write_demonstrations(data, episodes=args.demos, seed=args.seed, paired=args.paired_scenes)
@@ -57,16 +78,13 @@ def main() -> None:
     for use_audio in arms:
         name = "vision+audio" if use_audio else "vision only"
         run = args.out / ("act_audio" if use_audio else "act_vision")
+        tc = train_config(args, use_audio).resolved()
         if args.eval_only:
             tr = json.loads((run / "train_result.json").read_text())
         else:
-            tr = train_act(data, run, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size,
-                                                     use_audio=use_audio, seed=args.seed,
-                                                     audio_window_s=args.audio_window, audio_tokens=args.audio_tokens,
-                                                     state_velocity=args.state_velocity,
-                                                     oversample_motion=args.oversample_motion,
-                                                     image_shift_px=args.image_shift))
-        for k in args.n_action_steps:
+            tr = train_act(data, run, tc)
+        chunk = json.loads((run / "config.json").read_text())["act"]["chunk_size"]
+        for k in args.n_action_steps or sorted({tc.n_action_steps or chunk, chunk}):
             t1 = time.perf_counter()
             evs = [evaluate_act_sim(run, episodes_per_condition=args.episodes, seed=seed,
                                     temporal_ensemble=args.temporal_ensemble, n_action_steps=k,
@@ -80,8 +98,9 @@ def main() -> None:
                          "grasp_misses": sum(not d["grasped"] for e in evs for d in e["details"]),
                          "train_s": round(tr["seconds"]), "eval_s": round(t2 - t1), "final_loss": tr["final_loss"]})
             print(json.dumps(rows[-1]), flush=True)
-    print(f"\nsound sorting, small ACT preset, {args.demos} demos, {args.steps} steps, audio window "
-          f"{args.audio_window} s in {args.audio_tokens} token(s), state velocity {args.state_velocity}, temporal ensembling {args.temporal_ensemble}, "
+    print(f"\nsound sorting, ACT preset {tc.preset}, {args.demos} demos, {tc.steps} steps, audio window "
+          f"{tc.audio_window_s} s in {tc.audio_tokens} token(s), oversampling {tc.oversample_motion}, "
+          f"state velocity {tc.state_velocity}, temporal ensembling {args.temporal_ensemble}, "
           f"{args.episodes} closed-loop episodes per condition in each of {len(args.eval_seeds)} scene sets "
           f"({args.eval_seeds}), pooled; missed = episodes that never held the cap")
     print(f"{'input':<14s} {'steps/chunk':>11s} {'has_screw':>9s} {'no_screw':>9s} {'overall':>8s} {'missed':>6s} "

@@ -163,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     an error, its data saved), 2 any failure (one ``miccheck: error:`` line on stderr), 130 interrupted."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .openmp import set_openmp_wait_policy
+
+    # Before any handler imports torch: passive unless the subcommand owns the cores (train act sets None).
+    set_openmp_wait_policy(getattr(args, "omp_wait_policy", "PASSIVE"))
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -33,24 +33,24 @@ def cmd_eval_melcnn(args) -> int:
     return 0
 
 
-def cmd_train_act(args) -> int:
-    import miccheck_data
+def train_config_from_args(args):
+    """The ``ACTTrainConfig`` of parsed ``train act`` arguments: every flag left out (None) is the preset's."""
+    from .act.train import ACTTrainConfig
 
-    # Training sizes its threads to the cores its loader workers leave (none with the frame cache).
-    miccheck_data.allow_openmp_spinning()
-    from .act.train import ACTTrainConfig, train_act
+    return ACTTrainConfig.from_preset(
+        args.preset, steps=args.steps, batch_size=args.batch_size, chunk_size=args.chunk_size,
+        audio_window_s=args.audio_window, audio_tokens=args.audio_tokens, oversample_motion=args.oversample_motion,
+        n_action_steps=args.n_action_steps, use_audio=not args.no_audio, camera=args.camera,
+        num_workers=args.workers, device=args.device, seed=args.seed)
 
-    r = train_act(args.dataset, args.out, ACTTrainConfig(steps=args.steps, batch_size=args.batch_size,
-                                                         preset=args.preset, use_audio=not args.no_audio,
-                                                         num_workers=args.workers, device=args.device,
-                                                         seed=args.seed, camera=args.camera,
-                                                         audio_window_s=args.audio_window,
-                                                         audio_tokens=args.audio_tokens,
-                                                         state_velocity=args.state_velocity,
-                                                         oversample_motion=args.oversample_motion,
-                                                         image_shift_px=args.image_shift), resume=args.resume)
-    print(f"trained {r['steps']} steps in {r['seconds']} s ({r['steps_per_s']} steps/s), final loss {r['final_loss']:.4f}")
-    print(f"policy: {args.out}; loss curves: {Path(args.out) / 'loss.png'}")
+
+def cmd_train_act(args, *, quiet: bool = False) -> int:
+    from .act.train import train_act
+
+    r = train_act(args.dataset, args.out, train_config_from_args(args), resume=args.resume)
+    if not quiet:
+        print(f"trained {r['steps']} steps in {r['seconds']} s ({r['steps_per_s']} steps/s), final loss {r['final_loss']:.4f}")
+        print(f"policy: {args.out}; loss curves: {Path(args.out) / 'loss.png'}")
     return 0
 
 
@@ -62,7 +62,8 @@ def cmd_eval_act(args) -> int:
                          temporal_ensemble=args.temporal_ensemble)
     for cond, rate in s["success_rate"].items():
         print(f"  {cond:<10s} success {rate:.2f} ({s['successes'][cond]}/{args.episodes})")
-    print(f"overall {s['overall_success_rate']:.2f}; results: {Path(args.out or args.run) / 'eval_sound_sorting.json'}")
+    print(f"overall {s['overall_success_rate']:.2f} ({s['n_action_steps']} actions per chunk); "
+          f"results: {Path(args.out or args.run) / 'eval_sound_sorting.json'}")
     return 0
 
 
@@ -115,7 +116,7 @@ def register_rollout(sub) -> None:
     p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
     p.add_argument("--episodes", type=positive(int), default=1)
     p.add_argument("--seconds", type=positive(float), default=10.0)
-    p.add_argument("--rate", type=positive(float), default=50.0, help="control rate in Hz (paper: 50)")
+    p.add_argument("--rate", type=positive(float), default=None, help="control rate in Hz (default: the policy's)")
     p.add_argument("--reset-seconds", type=non_negative(float), default=1.0)
     p.add_argument("--condition", default="", help="label stored with each rollout")
     p.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
@@ -128,6 +129,43 @@ def register_rollout(sub) -> None:
     p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_rollout)
+
+
+def add_train_act_arguments(a) -> None:
+    """The arguments of ``miccheck train act`` (also the torchrun entry's, ``act/train.py``)."""
+    from .act.presets import DEFAULT_PRESET, PRESETS
+
+    a.add_argument("--dataset", required=True, type=Path)
+    a.add_argument("--out", required=True, type=Path)
+    a.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET,
+                   help="; ".join(f"{p.name}: {p.summary}" for p in PRESETS.values()) + f" (default: {DEFAULT_PRESET})")
+    a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
+    a.add_argument("--camera", help="train on this camera only (default: every camera)")
+    g = a.add_argument_group("preset overrides (default: the preset's value)")
+    g.add_argument("--steps", type=positive(int))
+    g.add_argument("--batch-size", type=positive(int))
+    g.add_argument("--chunk-size", type=positive(int), help="actions per predicted chunk")
+    g.add_argument("--audio-window", type=positive(float), help="seconds of audio per observation (paper: 0.2)")
+    g.add_argument("--audio-tokens", type=positive(int),
+                   help="split the audio window into this many time segments, one token each")
+    g.add_argument("--oversample-motion", type=non_negative(float), metavar="K",
+                   help="draw frames with weight 1 + K * (chunk acceleration / mean): fast, brief motions more often")
+    g.add_argument("--n-action-steps", type=positive(int),
+                   help="actions executed from each chunk before predicting again, saved with the policy")
+    a.add_argument("--workers", type=non_negative(int), default=2)
+    a.add_argument("--device", default="cpu", help="cpu or cuda (torchrun -m miccheck_models.act.train for several GPUs)")
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--resume", action="store_true")
+
+
+def train_act_parser():
+    """A stand-alone parser with the arguments of ``miccheck train act``."""
+    from miccheck_data.cli_errors import ArgumentParser
+
+    p = ArgumentParser(prog="python -m miccheck_models.act.train",
+                       description="Train ACT (the arguments of `miccheck train act`; use with torchrun for several processes)")
+    add_train_act_arguments(p)
+    return p
 
 
 def register(sub) -> None:
@@ -156,29 +194,10 @@ def register(sub) -> None:
     m.add_argument("--resume", action="store_true")
     m.set_defaults(func=cmd_train_melcnn)
 
-    a = ts.add_parser("act", help="ACT policy (vision + audio + proprioception)")
-    a.add_argument("--dataset", required=True, type=Path)
-    a.add_argument("--out", required=True, type=Path)
-    a.add_argument("--steps", type=positive(int), default=3000)
-    a.add_argument("--batch-size", type=positive(int), default=16)
-    a.add_argument("--preset", choices=("small", "paper"), default="paper",
-                   help="paper: the paper's table (real training); small: CPU-sized for tests and demos")
-    a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
-    a.add_argument("--camera", help="train on this camera only (default: every camera)")
-    a.add_argument("--audio-window", type=positive(float), default=0.2, help="seconds of audio per observation (paper: 0.2)")
-    a.add_argument("--audio-tokens", type=positive(int), default=1,
-                   help="split the audio window into this many time segments, one token each")
-    a.add_argument("--state-velocity", action="store_true",
-                   help="append joint velocities to the state (one frame of positions cannot tell a shake's direction)")
-    a.add_argument("--oversample-motion", type=non_negative(float), default=0.0, metavar="K",
-                   help="draw frames with weight 1 + K * (chunk acceleration / mean): fast, brief motions more often")
-    a.add_argument("--image-shift", type=non_negative(int), default=0, metavar="PX",
-                   help="augment: shift each training image by up to PX pixels (edges repeated)")
-    a.add_argument("--workers", type=non_negative(int), default=2)
-    a.add_argument("--device", default="cpu", help="cpu or cuda (use torchrun -m miccheck_models.act.train for several GPUs)")
-    a.add_argument("--seed", type=int, default=0)
-    a.add_argument("--resume", action="store_true")
-    a.set_defaults(func=cmd_train_act)
+    a = ts.add_parser("act", help="ACT policy (vision + audio + proprioception)",
+                      description="Train ACT with a named preset; every flag left out is the preset's value.")
+    add_train_act_arguments(a)
+    a.set_defaults(func=cmd_train_act, omp_wait_policy=None)  # spinning OpenMP: training has the cores
 
     p = sub.add_parser("eval", help="evaluate a trained model")
     es = p.add_subparsers(dest="model", metavar="MODEL")
@@ -198,9 +217,9 @@ def register(sub) -> None:
     a.add_argument("--seed", type=int, default=1000)
     a.add_argument("--out", type=Path)
     a.add_argument("--n-action-steps", type=positive(int), default=None,
-                   help="actions executed from each chunk before predicting again (default: the run's)")
+                   help="actions executed from each chunk before predicting again (default: the run's, set by its preset)")
     a.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
-                   help="ACT temporal ensembling (e.g. 0.01): predict every step and average")
+                   help="ACT temporal ensembling (e.g. 0.01): predict every step and average (default: the run's)")
     a.add_argument("--no-video", action="store_true")
     a.set_defaults(func=cmd_eval_act)
 

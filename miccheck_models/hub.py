@@ -107,7 +107,7 @@ def model_card(run: str | Path, repo_id: str, *, license: str = "apache-2.0") ->
                   "```", "", "or `miccheck classify RUN some_recording.wav` on the pulled folder."]
     else:
         act = cfg.get("act", {})
-        fc = cfg.get("feature_config", {})
+        fc = cfg.get("feature_config", {})  # format 1 kept the control rate there
         result = _load_json(run / "train_result.json")
         ev = _load_json(run / "eval_sound_sorting.json")
         card = ModelCardData(license=license, library_name="miccheck", pipeline_tag="robotics",
@@ -119,7 +119,7 @@ def model_card(run: str | Path, repo_id: str, *, license: str = "apache-2.0") ->
                  f"- cameras: {', '.join(act.get('camera_names', []))}, image size {act.get('image_size')}",
                  f"- state / action dims: {act.get('state_dim')} / {act.get('action_dim')}, chunk {act.get('chunk_size')}",
                  f"- backbone {act.get('backbone')}, {act.get('dim_model')}-d transformer, "
-                 f"control rate {fc.get('control_rate_hz')} Hz", ""]
+                 f"control rate {act.get('control_rate_hz', fc.get('control_rate_hz'))} Hz", ""]
         if result:
             lines += [f"Trained {result.get('steps')} steps (final loss {result.get('final_loss')}).", ""]
         if ev:

@@ -41,10 +41,14 @@ def make_observation(config: ACTConfig, seed: int = 0) -> dict:
 
 
 def make_stats(config: ACTConfig) -> dict:
-    return {
+    stats = {
         "observation.state": {"mean": np.linspace(-1, 1, config.state_dim), "std": np.full(config.state_dim, 2.0)},
         "action": {"mean": np.arange(config.action_dim, dtype=np.float32), "std": np.full(config.action_dim, 0.5)},
     }
+    if config.use_audio:  # per Mel bin
+        stats["observation.audio"] = {"mean": np.linspace(-60, -20, config.audio_n_mels),
+                                      "std": np.full(config.audio_n_mels, 8.0)}
+    return stats
 
 
 # --- parameter count ---------------------------------------------------------------------------------
@@ -258,6 +262,7 @@ def test_select_action_temporal_ensembling(m):
     stats = {
         "observation.state": {"mean": np.zeros(config.state_dim), "std": np.ones(config.state_dim)},
         "action": {"mean": np.zeros(config.action_dim), "std": np.ones(config.action_dim)},
+        "observation.audio": {"mean": np.zeros(config.audio_n_mels), "std": np.ones(config.audio_n_mels)},
     }
     stub = StubModel(config.chunk_size, config.action_dim)
     policy = ACTPolicy(stub, config, stats)
@@ -286,10 +291,12 @@ def test_temporal_ensembler_favours_oldest_prediction():
 
 def test_save_load_round_trip_gives_identical_actions(tmp_path):
     torch.manual_seed(0)
-    config = ACTConfig.small(chunk_size=8, n_action_steps=4)
+    from miccheck_data.features import LogMelConfig
+
+    config = ACTConfig.small(chunk_size=8, n_action_steps=4, audio_window_s=0.5, control_rate_hz=30.0,
+                             audio_features=LogMelConfig.policy(sample_rate=16_000))
     stats = make_stats(config)
-    feature_config = {"sample_rate": 48000, "n_mels": 32, "hop_length": 480, "window_s": 0.2}
-    policy = ACTPolicy.from_config(config, stats, feature_config)
+    policy = ACTPolicy.from_config(config, stats)
     obs = make_observation(config, seed=3)
     before = [policy.select_action(obs) for _ in range(5)]
 
@@ -297,10 +304,11 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
     files = sorted(p.name for p in (tmp_path / "ckpt").iterdir())
     assert files == ["config.json", "model.safetensors", "stats.safetensors"]
     saved = json.loads((tmp_path / "ckpt" / "config.json").read_text())
-    assert saved["feature_config"] == feature_config
+    assert saved["format"] == "miccheck-act-policy/2" and "feature_config" not in saved
+    assert saved["act"]["audio_features"]["sample_rate"] == 16_000 and saved["act"]["audio_window_s"] == 0.5
 
     loaded = ACTPolicy.load(tmp_path / "ckpt")
-    assert loaded.config == config and loaded.feature_config == feature_config
+    assert loaded.config == config and loaded.config.audio_features == LogMelConfig.policy(sample_rate=16_000)
     for feature in stats:
         for name in ("mean", "std"):
             np.testing.assert_array_equal(loaded.stats[feature][name], np.asarray(stats[feature][name], np.float32))

@@ -27,7 +27,7 @@ def demos(tmp_path_factory):
 @pytest.mark.parametrize("use_audio", [True, False])
 def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio):
     run = tmp_path / "run"
-    r = train_act(demos, run, ACTTrainConfig(steps=12, batch_size=4, num_workers=0, use_audio=use_audio,
+    r = train_act(demos, run, ACTTrainConfig(preset="small", steps=12, batch_size=4, num_workers=0, use_audio=use_audio,
                                              save_every=6, log_every=3), progress=False)
     assert r["steps"] == 12 and np.isfinite(r["final_loss"])
     for name in ("config.json", "model.safetensors", "stats.safetensors", "loss.png", "history.json"):
@@ -51,8 +51,8 @@ def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio):
 def test_resume_continues(demos, tmp_path, cache):
     run = tmp_path / "run"
     kw = dict(batch_size=4, num_workers=0, log_every=2, cache_in_memory=cache)
-    train_act(demos, run, ACTTrainConfig(steps=4, **kw), progress=False)
-    r = train_act(demos, run, ACTTrainConfig(steps=8, **kw), resume=True, progress=False)
+    train_act(demos, run, ACTTrainConfig(preset="small", steps=4, **kw), progress=False)
+    r = train_act(demos, run, ACTTrainConfig(preset="small", steps=8, **kw), resume=True, progress=False)
     assert r["steps"] == 8 and r["cached_in_memory"] is cache
     assert json.loads((run / "history.json").read_text())["step"] == [2, 4, 6, 8]
 
@@ -62,7 +62,7 @@ def test_two_gloo_processes_with_torchrun(demos, tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     out = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29531",
                           "-m", "miccheck_models.act.train", "--dataset", str(demos), "--out", str(run),
-                          "--steps", "6", "--batch-size", "2", "--workers", "0"],
+                          "--preset", "small", "--steps", "6", "--batch-size", "2", "--workers", "0"],
                          capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     result = json.loads((run / "train_result.json").read_text())
@@ -72,7 +72,7 @@ def test_two_gloo_processes_with_torchrun(demos, tmp_path):
 
 def test_rollout_through_the_recorder_stand_ins(demos, tmp_path):
     run = tmp_path / "run"
-    train_act(demos, run, ACTTrainConfig(steps=2, batch_size=2, num_workers=0, log_every=1), progress=False)
+    train_act(demos, run, ACTTrainConfig(preset="small", steps=2, batch_size=2, num_workers=0, log_every=1), progress=False)
     out = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "rollout", str(run), str(tmp_path / "ro"), "--sim",
                           "--sim-audio", "generator", "--seconds", "1.5", "--quiet"],
                          capture_output=True, text=True, timeout=180)
@@ -103,7 +103,7 @@ def test_state_velocity_matches_between_view_and_runtime(demos, tmp_path):
     from miccheck_data.views import PolicyFrames
 
     run = tmp_path / "run"
-    train_act(demos, run, ACTTrainConfig(steps=2, batch_size=2, num_workers=0, state_velocity=True, use_audio=False),
+    train_act(demos, run, ACTTrainConfig(preset="small", steps=2, batch_size=2, num_workers=0, state_velocity=True, use_audio=False),
               progress=False)
     policy = ACTPolicy.load(run)
     assert policy.config.state_dim == 12
@@ -135,11 +135,11 @@ def test_motion_weights_favour_fast_chunks(demos, tmp_path):
     stats = {"action": {"mean": torch.zeros(2), "std": torch.ones(2)}}
     w = motion_weights(torch.stack([ramp, shake]), pad, stats, 2.0)
     assert w[0] == pytest.approx(1.0, abs=1e-4) and w[1] == pytest.approx(5.0, rel=1e-4)  # 1 + 2 * a/mean(a)
-    r = train_act(demos, tmp_path / "run", ACTTrainConfig(steps=3, batch_size=4, num_workers=0, log_every=1,
+    r = train_act(demos, tmp_path / "run", ACTTrainConfig(preset="small", steps=3, batch_size=4, num_workers=0, log_every=1,
                                                           cache_in_memory=True, oversample_motion=2.0), progress=False)
     assert r["steps"] == 3
     with pytest.raises(ValueError, match="oversample_motion"):
-        train_act(demos, tmp_path / "run2", ACTTrainConfig(steps=1, batch_size=4, num_workers=0,
+        train_act(demos, tmp_path / "run2", ACTTrainConfig(preset="small", steps=1, batch_size=4, num_workers=0,
                                                            cache_in_memory=False, oversample_motion=2.0), progress=False)
 
 
@@ -158,6 +158,6 @@ def test_random_shift_moves_each_image_by_whole_pixels_with_edges_repeated(demos
         assert hits, f"image {b} is not a shifted copy"
         found.append(hits[0])
     assert len(set(found)) > 5  # each image draws its own shift
-    r = train_act(demos, tmp_path / "run", ACTTrainConfig(steps=2, batch_size=4, num_workers=0, log_every=1,
+    r = train_act(demos, tmp_path / "run", ACTTrainConfig(preset="small", steps=2, batch_size=4, num_workers=0, log_every=1,
                                                           image_shift_px=4), progress=False)
     assert r["steps"] == 2 and json.loads((tmp_path / "run" / "train_config.json").read_text())["train"]["image_shift_px"] == 4

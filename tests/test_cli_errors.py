@@ -115,7 +115,7 @@ def bad(tmp_path_factory):
     cfg = ACTConfig.small(camera_names=("front",), use_audio=False)
     stats = {"observation.state": {"mean": np.zeros(6), "std": np.ones(6)},
              "action": {"mean": np.zeros(6), "std": np.ones(6)}}
-    policy = ACTPolicy.from_config(cfg, stats, {"cameras": ["front"], "image_size": [48, 64], "control_rate_hz": 50.0})
+    policy = ACTPolicy.from_config(cfg, stats)
     b["act"] = policy.save(root / "act")
 
     def damaged(src: Path, name: str, how) -> Path:

@@ -80,7 +80,7 @@ def test_act_push_pull(hub, tmp_path):
     cfg = ACTConfig.small(camera_names=("front",), use_audio=False)
     stats = {"observation.state": {"mean": np.zeros(6), "std": np.ones(6)},
              "action": {"mean": np.arange(6.0), "std": np.full(6, 2.0)}}
-    policy = ACTPolicy.from_config(cfg, stats, {"cameras": ["front"], "image_size": [96, 128], "control_rate_hz": 50.0})
+    policy = ACTPolicy.from_config(cfg, stats)
     run = policy.save(tmp_path / "act")
     (run / "train_result.json").write_text('{"steps": 12, "final_loss": 1.25}')
     assert run_kind(run) == "act"

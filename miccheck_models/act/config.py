@@ -1,7 +1,14 @@
 """Configuration of the ACT policy (Action Chunking with Transformers) with audio tokens.
 
 The field defaults are the paper's table (``ACTConfig.paper()``), which follows LeRobot's ACT
-defaults. ``ACTConfig.small()`` is a cheap variant for CPU tests and demos.
+defaults. ``ACTConfig.small()`` is a cheap variant for CPU tests and demos. Named recipes (model,
+view, training and evaluation settings together) are in ``presets.py``.
+
+The config also declares what the policy reads from a dataset (LeRobot's "the config tells the
+dataset what to load"): cameras, image size, state (with or without velocities), the causal audio
+window and its log-Mel settings (``audio_features``, a typed ``LogMelConfig``), the action chunk
+(``action_delta_indices``) and the control rate. ``frontend.policy_frames`` builds the view from it,
+and the runtime (``runtime.ObservationEncoder``) reads the same fields, with no defaults of its own.
 
 Batch keys the model reads (see ``model.py``):
     observation.images.<camera>  uint8   (B, 3, H, W)       one per name in ``camera_names``
@@ -13,8 +20,10 @@ Batch keys the model reads (see ``model.py``):
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+from miccheck_data.features import LogMelConfig
 
 BACKBONES = ("resnet18", "tiny")
 ACTIVATIONS = ("relu", "gelu")
@@ -30,8 +39,12 @@ class ACTConfig:
     # --- inputs and outputs ---
     camera_names: tuple[str, ...] = ("wrist",)  # batch key: observation.images.<name>
     image_size: tuple[int, int] = (480, 640)  # (H, W) of every camera
-    state_dim: int = 6
+    state_dim: int = 6  # joints, twice that with state_velocity
     action_dim: int = 6
+    control_rate_hz: float = 50.0  # the dataset's control rate (paper: 50 Hz)
+    # Append joint velocities (backward difference x control rate) to the state. Experimental: made grasps
+    # fail in closed loop (docs/architecture.md); no preset uses it.
+    state_velocity: bool = False
 
     # --- action chunking ---
     chunk_size: int = 100  # actions predicted per forward pass
@@ -76,8 +89,10 @@ class ACTConfig:
 
     # --- audio (pin microphone): log-Mel frame -> n_audio_tokens encoder tokens ---
     use_audio: bool = True  # False: the audio encoder does not exist and audio is not read
-    n_audio_tokens: int = 1
-    audio_n_mels: int = 32
+    audio_window_s: float = 0.2  # seconds of audio ending at each control frame (causal; paper: 0.2)
+    n_audio_tokens: int = 1  # the audio window is split into this many time segments, one token each
+    # log-Mel of the window; sample_rate is the recording's (input_sample_rate set when resampled)
+    audio_features: LogMelConfig = field(default_factory=LogMelConfig.policy)
     audio_channels: tuple[int, ...] = (32, 64, 128)  # widths of the stride-2 conv layers
 
     # --- optimisation ---
@@ -91,6 +106,8 @@ class ACTConfig:
     def __post_init__(self) -> None:
         for name in _TUPLE_FIELDS:
             setattr(self, name, tuple(getattr(self, name)))
+        if isinstance(self.audio_features, dict):
+            self.audio_features = LogMelConfig(**self.audio_features)
         self.validate()
 
     def validate(self) -> None:
@@ -125,16 +142,39 @@ class ACTConfig:
         need(self.n_image_keypoints >= 0, "n_image_keypoints must be >= 0")
         need(self.decoder_input in DECODER_INPUTS, f"decoder_input must be one of {DECODER_INPUTS}")
         need(self.lr_schedule in LR_SCHEDULES, f"lr_schedule must be one of {LR_SCHEDULES}")
-        need(self.audio_n_mels >= 1 and len(self.audio_channels) >= 1, "bad audio encoder settings")
+        need(self.audio_features.n_mels >= 1 and len(self.audio_channels) >= 1, "bad audio encoder settings")
+        need(self.audio_window_s > 0, "audio_window_s must be positive")
+        need(self.control_rate_hz > 0, "control_rate_hz must be positive")
 
-    # --- derived names ---
+    # --- derived names and the data contract ---
     @property
     def image_keys(self) -> tuple[str, ...]:
         return tuple(f"observation.images.{name}" for name in self.camera_names)
 
+    @property
+    def audio_n_mels(self) -> int:
+        return self.audio_features.n_mels
+
+    @property
+    def audio_sample_rate(self) -> int:
+        """Rate of the microphone samples the policy reads (before any resampling)."""
+        return self.audio_features.input_sample_rate or self.audio_features.sample_rate
+
+    @property
+    def audio_window_samples(self) -> int:
+        """Samples in one audio window at ``audio_sample_rate`` (as ``PolicyFrames`` cuts it)."""
+        from miccheck_data.windowing import WindowSpec
+
+        return WindowSpec(self.audio_window_s, align="causal").length(self.audio_sample_rate)
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        """Control frames, relative to the observation's, whose actions make up one training chunk."""
+        return list(range(self.chunk_size))
+
     # --- JSON round trip ---
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
+        d = dataclasses.asdict(self)  # audio_features becomes a dict; __post_init__ turns it back
         for name in _TUPLE_FIELDS:
             d[name] = list(d[name])
         return d
@@ -147,53 +187,31 @@ class ACTConfig:
             raise ValueError(f"ACTConfig.from_dict: unknown fields {unknown}")
         return cls(**d)
 
-    # --- presets ---
+    # --- presets (the values live in presets.py) ---
     @classmethod
     def paper(cls, **overrides: Any) -> "ACTConfig":
         """The paper's table: ResNet-18, dim 512, 8 heads, FFN 3200, 4+1 layers, VAE (latent 32, 4 layers),
-        chunk 100, dropout 0.1, KL weight 10, AdamW lr 1e-5 / wd 1e-4 / backbone lr 1e-5, grad clip 10."""
-        return cls._preset({}, overrides)
+        chunk 100, dropout 0.1, KL weight 10, AdamW lr 1e-5 / wd 1e-4 / backbone lr 1e-5, grad clip 10,
+        0.2 s of audio in one token."""
+        from .presets import PAPER
+
+        return PAPER.act_config(**overrides)
 
     @classmethod
     def small(cls, **overrides: Any) -> "ACTConfig":
-        """A CPU-sized ACT for tests and demos: tiny conv backbone at 96x128, dim 128, 4 heads, FFN 256,
-        2 encoder / 1 decoder / 1 VAE-encoder layers, latent 16, chunk 50, audio convs (16, 32, 64), 32 image
-        keypoints, decoder stream starting from the queries plus the encoded state, lr 3e-4 with 200 warmup
-        steps and cosine decay (the tiny backbone is trained from scratch, so it gets the same lr).
-        The decoder input helps a few thousand CPU steps learn motion that changes within a chunk (the
-        sound-sorting shake): trained 1500 steps on the shake frames alone, the chunks kept 3% of the
-        shake's amplitude with zero input, 16% with this one (86% at lr 1e-3, but 1e-3 on all frames
-        made grasps fail in closed loop). Pass backbone="resnet18" for the paper's backbone (then consider
-        optimizer_lr_backbone=1e-5 with ImageNet weights)."""
-        settings: dict[str, Any] = dict(
-            image_size=(96, 128),
-            backbone="tiny",
-            chunk_size=50,
-            n_action_steps=50,
-            dim_model=128,
-            n_heads=4,
-            dim_feedforward=256,
-            n_encoder_layers=2,
-            n_decoder_layers=1,
-            latent_dim=16,
-            n_vae_encoder_layers=1,
-            audio_channels=(16, 32, 64),
-            n_image_keypoints=32,
-            decoder_input="queries+state",
-            optimizer_lr=3e-4,
-            optimizer_lr_backbone=3e-4,
-            lr_schedule="cosine",
-            lr_warmup_steps=200,
-        )
-        return cls._preset(settings, overrides)
+        """The CPU-sized ACT of ``presets.SMALL`` (tiny conv backbone at 96x128, dim 128, chunk 50, ...)."""
+        from .presets import SMALL
+
+        return SMALL.act_config(**overrides)
 
     @classmethod
     def _preset(cls, settings: dict[str, Any], overrides: dict[str, Any]) -> "ACTConfig":
-        # Unless n_action_steps is given: execute whole chunks, or one step per chunk when ensembling.
-        settings = {**settings, **overrides}
+        """``settings`` (a preset's) updated by ``overrides``. Unless one of them names ``n_action_steps``:
+        execute whole chunks, or one step per chunk when ensembling."""
+        merged = {**settings, **overrides}
         if "n_action_steps" not in overrides:
-            if settings.get("temporal_ensemble_coeff") is not None:
-                settings["n_action_steps"] = 1
-            elif "chunk_size" in settings:
-                settings["n_action_steps"] = settings["chunk_size"]
-        return cls(**settings)
+            if merged.get("temporal_ensemble_coeff") is not None:
+                merged["n_action_steps"] = 1
+            elif "n_action_steps" not in settings:
+                merged["n_action_steps"] = merged.get("chunk_size", cls.chunk_size)
+        return cls(**merged)

@@ -12,13 +12,19 @@ from .runtime import ObservationEncoder
 
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
                      out: str | Path | None = None, save_frames: bool = True,
-                     temporal_ensemble: float | None = None, n_action_steps: int | None = None) -> dict:
-    """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video).
+                     temporal_ensemble: float | None = None, n_action_steps: int | None = None,
+                     max_steps: int | None = None) -> dict:
+    """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video
+    per condition: ``rollout_<condition>.png`` / ``.mp4``) into ``out`` (default: the run folder).
+
+    The simulator runs at the policy's control rate and audio rate, renders its image size and keeps at
+    least its audio window of microphone history (all from the run's ``ACTConfig``).
 
     ``temporal_ensemble``: run with ACT's temporal ensembling (coefficient, e.g. 0.01: a chunk is
     predicted every step and all predictions for a step are averaged) instead of the run's setting.
     ``n_action_steps``: execute this many actions of each chunk before predicting again (default: the
-    run's, i.e. whole chunks); fewer re-plans more often and so corrects a reach sooner.
+    run's, set by its preset); fewer re-plans more often and so corrects a reach sooner.
+    ``max_steps``: control steps per episode (default: the simulator's 15 s).
     """
     from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
 
@@ -45,15 +51,17 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         return action
 
     t0 = time.perf_counter()
-    res = evaluate_policy(policy_fn, episodes_per_condition=episodes_per_condition, seed=seed,
+    config = policy.config
+    res = evaluate_policy(policy_fn, episodes_per_condition=episodes_per_condition, seed=seed, max_steps=max_steps,
                           reset_fn=lambda info: (policy.reset(), enc.reset()), image_size=enc.image_size,
-                          history_s=max(0.5, enc.n_samples / enc.sample_rate) if enc.use_audio else 0.5,
-                          record_frames=save_frames)
+                          control_rate_hz=config.control_rate_hz, audio_rate=enc.sample_rate,
+                          history_s=max(0.5, config.audio_window_s), record_frames=save_frames)
     out = Path(out) if out else run
     out.mkdir(parents=True, exist_ok=True)
     frames = res.pop("frames", {})
     summary = {
         "run": str(run), "use_audio": policy.config.use_audio, "seed": seed,
+        "control_rate_hz": config.control_rate_hz, "audio_rate": enc.sample_rate,
         "temporal_ensemble_coeff": policy.config.temporal_ensemble_coeff,
         "n_action_steps": policy.config.n_action_steps,
         "episodes_per_condition": episodes_per_condition,

@@ -1,18 +1,18 @@
 """ACTPolicy: the runtime around the ACT model.
 
-Holds the model, its config, the normalisation statistics and an opaque ``feature_config`` (the
-audio feature settings, owned by the audio front end). ``select_action`` turns one unbatched
-observation into one action in robot units, either by executing ``n_action_steps`` of each predicted
+Holds the model, its config (which also declares the policy's front end: cameras, image size, audio
+window and log-Mel settings) and its normaliser (``ACTNormalizer``: state, action and audio statistics
+as buffers). ``select_action`` turns one unbatched observation (as ``runtime.ObservationEncoder``
+makes it) into one action in robot units, either by executing ``n_action_steps`` of each predicted
 chunk (action queue) or, with ``temporal_ensemble_coeff``, by predicting every step and averaging all
 predictions for the current step with weights w_i = exp(-m * i), i = 0 the oldest prediction.
 
-Normalisation (LeRobot's mean/std mode): x_norm = (x - mean) / (std + 1e-8); training batches must be
-normalised the same way, e.g. with ``normalize_batch``.
-
-Folder layout of ``save``/``load``:
-    config.json        {"format": ..., "act": ACTConfig.to_dict(), "feature_config": {...}}
+Folder layout of ``save``/``load`` (format ``miccheck-act-policy/2``):
+    config.json        {"format": ..., "act": ACTConfig.to_dict()}
     model.safetensors  model state dict
-    stats.safetensors  "<feature>.mean" / "<feature>.std" for observation.state and action
+    stats.safetensors  "<feature>.mean" / "<feature>.std" for observation.state, action and (with audio)
+                       observation.audio
+``load`` also reads ``miccheck-act-policy/1`` folders (``legacy.py``).
 """
 from __future__ import annotations
 
@@ -29,50 +29,22 @@ from torch import Tensor
 
 from .config import ACTConfig
 from .model import ACT
+from .normalize import ACTION, AUDIO, STATE, STD_EPS, ACTNormalizer
 
-FORMAT = "miccheck-act-policy/1"
-NORMALIZED_FEATURES = ("observation.state", "action")
-STD_EPS = 1e-8
-
-
-# ---------------------------------------------------------------------------------------------------
-# Normalisation
-# ---------------------------------------------------------------------------------------------------
-
-
-def check_stats(stats: Mapping[str, Mapping[str, Any]], config: ACTConfig) -> dict[str, dict[str, np.ndarray]]:
-    """Validate {"observation.state": {"mean", "std"}, "action": {"mean", "std"}} and return float32 arrays."""
-    dims = {"observation.state": config.state_dim, "action": config.action_dim}
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for feature in NORMALIZED_FEATURES:
-        if feature not in stats:
-            raise KeyError(f"normalisation stats are missing {feature!r}")
-        out[feature] = {}
-        for name in ("mean", "std"):
-            value = np.asarray(stats[feature][name], dtype=np.float32).reshape(-1)
-            if value.shape != (dims[feature],):
-                raise ValueError(f"stats[{feature!r}][{name!r}] has shape {value.shape}, expected ({dims[feature]},)")
-            out[feature][name] = value
-    return out
-
-
-def normalize(x, mean, std):
-    return (x - mean) / (std + STD_EPS)
-
-
-def unnormalize(x, mean, std):
-    return x * (std + STD_EPS) + mean
+FORMAT = "miccheck-act-policy/2"
+NORMALIZED_FEATURES = (STATE, ACTION)
 
 
 def normalize_batch(batch: dict[str, Tensor], stats: Mapping[str, Mapping[str, Any]]) -> dict[str, Tensor]:
-    """A shallow copy of a torch batch with observation.state and action (if present) normalised."""
+    """A shallow copy of a torch batch with observation.state and action (if present) normalised by
+    ``stats`` ({feature: {"mean", "std"}}), as ``ACTNormalizer`` does."""
     out = dict(batch)
     for feature in NORMALIZED_FEATURES:
         if feature in out:
             x = out[feature]
             mean = torch.as_tensor(np.asarray(stats[feature]["mean"]), dtype=x.dtype, device=x.device)
             std = torch.as_tensor(np.asarray(stats[feature]["std"]), dtype=x.dtype, device=x.device)
-            out[feature] = normalize(x, mean, std)
+            out[feature] = (x - mean) / (std + STD_EPS)
     return out
 
 
@@ -117,18 +89,16 @@ class ACTPolicy:
         self,
         model: torch.nn.Module,
         config: ACTConfig,
-        stats: Mapping[str, Mapping[str, Any]],
-        feature_config: dict[str, Any] | None = None,
+        stats: Mapping[str, Mapping[str, Any]] | ACTNormalizer,
         device: str | torch.device = "cpu",
     ):
+        """``stats``: {feature: {"mean", "std"}} for observation.state, action and, with audio,
+        observation.audio (per Mel bin), or a ready ``ACTNormalizer``."""
         self.config = config
-        self.stats = check_stats(stats, config)
-        self.feature_config = dict(feature_config or {})
-        json.dumps(self.feature_config)  # must be JSON-safe: it goes into config.json
         self.device = torch.device(device)
+        normalizer = stats if isinstance(stats, ACTNormalizer) else ACTNormalizer(config, stats)
+        self.normalizer = normalizer.to(self.device)
         self.model = model.to(self.device).eval()
-        self._state_mean = torch.from_numpy(self.stats["observation.state"]["mean"]).to(self.device)
-        self._state_std = torch.from_numpy(self.stats["observation.state"]["std"]).to(self.device)
         self.reset()
 
     @classmethod
@@ -136,11 +106,15 @@ class ACTPolicy:
         cls,
         config: ACTConfig,
         stats: Mapping[str, Mapping[str, Any]],
-        feature_config: dict[str, Any] | None = None,
         device: str | torch.device = "cpu",
     ) -> "ACTPolicy":
         """A policy around a freshly initialised ACT model."""
-        return cls(ACT(config), config, stats, feature_config, device)
+        return cls(ACT(config), config, stats, device)
+
+    @property
+    def stats(self) -> dict[str, dict[str, np.ndarray]]:
+        """The normalisation statistics, {feature: {"mean", "std"}} (float32 numpy)."""
+        return self.normalizer.stats()
 
     def reset(self) -> None:
         """Call at the start of every episode: forgets queued and ensembled actions."""
@@ -154,28 +128,23 @@ class ACTPolicy:
     # --- inference ---
 
     def observation_to_batch(self, observation: Mapping[str, np.ndarray]) -> dict[str, Tensor]:
-        """Unbatched numpy observation -> batch of one on the device, with the state normalised."""
-        keys = [*self.config.image_keys, "observation.state"]
+        """Unbatched numpy observation (raw state, un-normalised log-Mel) -> normalised batch of one."""
+        keys = [*self.config.image_keys, STATE]
         if self.config.use_audio:
-            keys.append("observation.audio")
+            keys.append(AUDIO)
         batch = {}
         for key in keys:
             if key not in observation:
                 raise KeyError(f"observation is missing {key!r}")
             batch[key] = torch.as_tensor(np.asarray(observation[key]), device=self.device)[None]
-        state = batch["observation.state"].float()
-        batch["observation.state"] = normalize(state, self._state_mean, self._state_std)
-        if "observation.audio" in batch:
-            batch["observation.audio"] = batch["observation.audio"].float()
-        return batch
+        return self.normalizer(batch)
 
     @torch.no_grad()
     def predict_chunk(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         """The full predicted chunk (chunk_size, action_dim) in robot units (float32)."""
         self.model.eval()
         actions, _ = self.model(self.observation_to_batch(observation))
-        actions = actions[0].float().cpu().numpy()
-        return unnormalize(actions, self.stats["action"]["mean"], self.stats["action"]["std"]).astype(np.float32)
+        return self.normalizer.unnormalize(ACTION, actions[0].float()).cpu().numpy().astype(np.float32)
 
     def select_action(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         """One action (action_dim,) in robot units for this control step."""
@@ -190,39 +159,36 @@ class ACTPolicy:
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        config = {"format": FORMAT, "act": self.config.to_dict(), "feature_config": self.feature_config}
+        config = {"format": FORMAT, "act": self.config.to_dict()}
         (folder / "config.json").write_text(json.dumps(config, indent=2) + "\n")
         state = {k: v.detach().cpu().contiguous() for k, v in self.model.state_dict().items()}
         save_file(state, str(folder / "model.safetensors"))
-        stats = {
-            f"{feature}.{name}": torch.from_numpy(value)
-            for feature, values in self.stats.items()
-            for name, value in values.items()
-        }
-        save_file(stats, str(folder / "stats.safetensors"))
+        save_file(self.normalizer.to_tensors(), str(folder / "stats.safetensors"))
         return folder
 
     @classmethod
     def load(cls, folder: str | Path, device: str | torch.device = "cpu") -> "ACTPolicy":
-        """The policy saved in a run folder; ``MicCheckError`` for a missing, damaged or other kind of run."""
+        """The policy saved in a run folder (format 2, or 1 through ``legacy.py``); ``MicCheckError`` for a
+        missing, damaged or other kind of run."""
         from ..run_folder import ACT as ACT_RUN, built, load_tensors, loaded, read_config
+        from .legacy import FORMAT_V1, upgrade_v1
 
         folder = Path(folder)
         saved = read_config(folder, ACT_RUN)
-        if saved.get("format") != FORMAT:
+        flat = load_tensors(folder / "stats.safetensors")
+        stats = ACTNormalizer.stats_from_tensors(flat)
+        if saved.get("format") == FORMAT_V1:
+            act, stats = built(folder / "config.json", "ACT policy (format 1)", lambda: upgrade_v1(saved, stats))
+        elif saved.get("format") == FORMAT:
+            act = saved.get("act")
+        else:
             from miccheck_data.errors import MicCheckError
 
             raise MicCheckError(folder / "config.json", "format", f"{saved.get('format')!r}, expected {FORMAT!r}")
-        config = built(folder / "config.json", "ACT policy", lambda: ACTConfig.from_dict(saved["act"]))
+        config = built(folder / "config.json", "ACT policy", lambda: ACTConfig.from_dict(act))
         # The saved weights already contain the backbone: do not read the ImageNet file again.
         model = built(folder / "config.json", "ACT policy",
                       lambda: ACT(dataclasses.replace(config, pretrained_backbone_path=None)))
         weights = load_tensors(folder / "model.safetensors")
-        flat = load_tensors(folder / "stats.safetensors")
         loaded(folder / "model.safetensors", lambda: model.load_state_dict(weights))
-        stats: dict[str, dict[str, np.ndarray]] = {}
-        for key, value in flat.items():
-            feature, _, name = key.rpartition(".")
-            stats.setdefault(feature, {})[name] = value.numpy()
-        return built(folder / "stats.safetensors", "ACT policy",
-                     lambda: cls(model, config, stats, saved.get("feature_config", {}), device))
+        return built(folder / "stats.safetensors", "ACT policy", lambda: cls(model, config, stats, device))

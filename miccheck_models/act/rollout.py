@@ -88,7 +88,7 @@ def cmd_rollout(args) -> int:
     try:
         rig.start()
         rig.action_source = source  # the policy drives the follower instead of the leader arm
-        session = rig.session(ds, rate_hz=args.rate, task=f"rollout:{policy.config.use_audio and 'vision+audio' or 'vision'}",
+        session = rig.session(ds, rate_hz=args.rate or policy.config.control_rate_hz, task=f"rollout:{policy.config.use_audio and 'vision+audio' or 'vision'}",
                               robot_type=robot_type, status=not args.quiet)
         labels = {"policy": str(args.run), "object": "", "interaction": "rollout", "condition": args.condition}
         with session:

@@ -1,5 +1,7 @@
 """Turn raw observations (camera RGB, joint state, recent pin-mic samples) into what ACT consumes,
-with exactly the feature settings and statistics the policy was trained with.
+exactly as the policy's config declares its front end (``ACTConfig``: cameras, image size, state
+velocities at the control rate, audio window and log-Mel settings). Nothing here has a default of its
+own; normalisation is the policy's (``ACTPolicy.normalizer``).
 
 The same encoder serves the simulator's closed-loop evaluation and a rollout on the robot.
 """
@@ -8,43 +10,34 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from miccheck_data.features import LogMel, LogMelConfig, mono_float
+from miccheck_data.features import LogMel, mono_float
 from miccheck_data.views.policy_frames import joint_velocity
-
-AUDIO_WINDOW_S = 0.2  # paper: 0.2 s audio frames
-
-
-def normalize_audio(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
-    """Per-Mel-bin standardisation of log-Mel (..., n_mels, frames)."""
-    return (x - mean[:, None]) / (std[:, None] + 1e-6)
 
 
 class ObservationEncoder:
     """Raw observation -> ACTPolicy observation dict (unbatched numpy).
 
     ``encode(image_rgb_by_camera: dict[str, (H, W, 3) uint8], state: (joints,), audio: int16 (samples, ch))``
-    where ``audio`` holds at least the last ``audio_window_s`` seconds, newest last.
+    where ``audio`` holds at least the last ``config.audio_window_s`` seconds at ``sample_rate``, newest last.
     """
 
     def __init__(self, policy):
-        self.config = policy.config
-        fc = policy.feature_config
-        self.cameras = fc.get("cameras", [k.split(".")[-1] for k in self.config.image_keys])
-        self.image_size = tuple(fc.get("image_size", self.config.image_size))
-        self.use_audio = self.config.use_audio
-        self.state_velocity = bool(fc.get("state_velocity", False))
-        self.control_rate_hz = float(fc.get("control_rate_hz", 50.0))
+        self.config = config = policy.config
+        self.cameras = list(config.camera_names)
+        self.image_size = tuple(config.image_size)
+        self.use_audio = config.use_audio
+        self.state_velocity = config.state_velocity
+        self.control_rate_hz = config.control_rate_hz
         self._previous_state = None
+        self.sample_rate = config.audio_sample_rate  # of the microphone samples passed to encode
+        self.n_samples = config.audio_window_samples
         if self.use_audio:
-            cfg = LogMelConfig(**fc["logmel"])
-            self.sample_rate = cfg.input_sample_rate or cfg.sample_rate
-            self.n_samples = int(round(fc.get("audio_window_s", AUDIO_WINDOW_S) * self.sample_rate))
-            self.logmel = LogMel(cfg)
-            self.mean = torch.tensor(fc["audio_mean"])
-            self.std = torch.tensor(fc["audio_std"])
+            self.logmel = LogMel(config.audio_features)
 
     def audio_features(self, audio: np.ndarray) -> np.ndarray:
-        """int16 (samples, channels), newest last -> normalised log-Mel float32 (1, n_mels, frames)."""
+        """int16 (samples, channels), newest last -> log-Mel float32 (1, n_mels, frames), in dB (the policy
+        normalises it). Fewer samples than the window are zero-padded at the start (an episode's first
+        steps, as in training)."""
         x = np.asarray(audio)
         if x.ndim == 1:
             x = x[:, None]
@@ -52,7 +45,7 @@ class ObservationEncoder:
         take = x[-self.n_samples:]
         window[self.n_samples - len(take):] = take
         with torch.no_grad():
-            return normalize_audio(self.logmel(mono_float(torch.from_numpy(window.T))), self.mean, self.std).numpy()
+            return self.logmel(mono_float(torch.from_numpy(window.T))).numpy()
 
     def reset(self) -> None:
         """Start of an episode: the next state has no predecessor (velocity zero, as in training)."""

@@ -1,65 +1,126 @@
 """Train an ACT policy from a PolicyFrames view; single process or DistributedDataParallel (torchrun).
 
 Run folder:
-    config.json, model.safetensors, stats.safetensors   the policy (ACTPolicy.load), incl. feature settings
+    config.json, model.safetensors, stats.safetensors   the policy (ACTPolicy.load), incl. its front end
     checkpoint.pt                                        last step: model, optimiser, history (for --resume)
-    train_config.json, history.json, loss.png            settings and loss curves
+    train_config.json                                    the resolved preset and run settings
+    history.json, loss.png, train_result.json            loss curves and timing
 
-Multi-GPU / multi-process: ``torchrun --nproc_per_node N -m miccheck_models.act.train --dataset D --out RUN``
-(gloo on CPU, NCCL on CUDA). Each process reads its own shard of frames (DistributedSampler).
+Multi-GPU / multi-process: ``torchrun --nproc_per_node N -m miccheck_models.act.train --dataset D --out RUN
+--preset NAME`` (the arguments of ``miccheck train act``; gloo on CPU, NCCL on CUDA). Each process reads
+its own shard of frames (DistributedSampler).
 """
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
-from tqdm.auto import tqdm
 
-from miccheck_data.views import InMemoryFrames, PolicyFrames
+from miccheck_data.progress import progress_bar
+from miccheck_data.views import InMemoryFrames
 from miccheck_data.views.in_memory import sample_nbytes
 
 from ..metrics import plot_curves
 from .config import ACTConfig
+from .frontend import config_for_dataset, policy_frames
 from .model import ACT, make_optimizer
+from .normalize import ACTNormalizer
 from .policy import ACTPolicy, normalize_batch
-from .runtime import AUDIO_WINDOW_S, normalize_audio
+from .presets import DEFAULT_PRESET, get_preset
+
+# Fields of ACTTrainConfig that a preset fills when they are None.
+RECIPE_FIELDS = ("steps", "batch_size", "chunk_size", "audio_window_s", "audio_tokens", "image_size",
+                 "oversample_motion", "n_action_steps", "temporal_ensemble_coeff")
 
 
 @dataclass
 class ACTTrainConfig:
-    steps: int = 3000
-    batch_size: int = 16
+    """Settings of one ACT training. ``None`` in a recipe field: the preset's value; ``from_preset``
+    (which ``train_act`` calls) resolves them, so a saved config names every value it trained with."""
+
+    preset: str = DEFAULT_PRESET  # a name in presets.PRESETS
+    # --- the recipe (None: the preset's; see presets.ACTPreset for each) ---
+    steps: int | None = None
+    batch_size: int | None = None
+    chunk_size: int | None = None
+    audio_window_s: float | None = None
+    audio_tokens: int | None = None
+    image_size: tuple[int, int] | None = None  # also None after resolving: the dataset's own
+    # Draw frames whose action chunk accelerates more, more often: weight 1 + k * a / mean(a), with a the
+    # chunk's mean |second difference| of normalised actions. Brief fast motions (a shake) are a small
+    # share of the frames, and an unweighted L1 fit learns the slow mean motion long before them. 0: off.
+    oversample_motion: float | None = None
+    n_action_steps: int | None = None  # saved in the policy's config: what `miccheck eval act` executes
+    temporal_ensemble_coeff: float | None = None
+    # --- what to train on ---
+    use_audio: bool = True  # False: the paper's ablation (no audio tokens)
+    camera: str | None = None  # default: every camera of the dataset
+    # --- experiments no preset uses (Python API only) ---
+    state_velocity: bool = False  # append joint velocities to the state (made grasps fail, measured)
+    # Shift each training image by a random whole number of pixels in [-p, p] on both axes, edges repeated
+    # (DrQ's random shift). Not yet evaluated in closed loop. 0: off.
+    image_shift_px: int = 0
+    model_overrides: dict[str, Any] = field(default_factory=dict)  # other ACTConfig fields, e.g. decoder_input
+    # --- how to run (not part of a recipe) ---
     num_workers: int = 2
     seed: int = 0
-    preset: str = "small"  # "small" (CPU tests, demo) or "paper"
-    use_audio: bool = True
-    camera: str | None = None  # default: every camera of the dataset
+    device: str = "cpu"
     save_every: int = 500
     log_every: int = 25
-    device: str = "cpu"
-    chunk_size: int | None = None  # None = the preset's
-    audio_window_s: float = AUDIO_WINDOW_S
-    audio_tokens: int = 1  # the audio window is split into this many time segments, one token each
-    state_velocity: bool = False  # append joint velocities to the state (PolicyFrames(state_velocity=True))
     # Read every frame into memory once (None: when it fits in cache_max_gb). Demonstration sets are small
     # and trained for many epochs; decoding the same frames each epoch would cost more than the model.
     cache_in_memory: bool | None = None
     cache_max_gb: float = 4.0
-    # Draw frames whose action chunk accelerates more, more often: weight 1 + k * a / mean(a), with a the
-    # chunk's mean |second difference| of normalised actions. Brief fast motions (a shake) are a small
-    # share of the frames, and an unweighted L1 fit learns the slow mean motion long before them. 0: off.
-    oversample_motion: float = 0.0
-    # Shift each training image by a random whole number of pixels in [-p, p] on both axes, edges repeated
-    # (DrQ's random shift). Twenty demonstrations show the scene from one camera pose only. 0: off.
-    image_shift_px: int = 0
+
+    @classmethod
+    def from_preset(cls, preset: str = DEFAULT_PRESET, **overrides: Any) -> "ACTTrainConfig":
+        """The training config of ``preset`` with ``overrides`` (field names of this class); an override
+        that is None takes the preset's value. The one place a preset becomes settings: the CLI, the
+        torchrun entry and the ablation benchmark call it."""
+        p = get_preset(preset)
+        known = {f.name for f in dataclasses.fields(cls)} - {"preset"}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise TypeError(f"ACTTrainConfig.from_preset: unknown settings {unknown}")
+        recipe = {name: getattr(p, name) for name in RECIPE_FIELDS}
+        given = {k: v for k, v in overrides.items() if v is not None}
+        tc = cls(preset=p.name, **{**recipe, **given})
+        if tc.image_size is not None:
+            tc.image_size = tuple(tc.image_size)
+        tc.model_overrides = dict(tc.model_overrides)
+        return tc
+
+    def resolved(self) -> "ACTTrainConfig":
+        """This config with every recipe field the preset fills filled."""
+        return ACTTrainConfig.from_preset(self.preset, **{f.name: getattr(self, f.name)
+                                                          for f in dataclasses.fields(self) if f.name != "preset"})
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["image_size"] = None if self.image_size is None else list(self.image_size)
+        return d
+
+    def declared_config(self) -> ACTConfig:
+        """The ``ACTConfig`` this (resolved) config declares, before the dataset's facts are filled in."""
+        p = get_preset(self.preset)
+        kw = dict(use_audio=self.use_audio, state_velocity=self.state_velocity, **self.model_overrides)
+        for name, config_name in (("chunk_size", "chunk_size"), ("audio_window_s", "audio_window_s"),
+                                  ("audio_tokens", "n_audio_tokens"), ("n_action_steps", "n_action_steps"),
+                                  ("temporal_ensemble_coeff", "temporal_ensemble_coeff")):
+            if getattr(self, name) is not None:
+                kw[config_name] = getattr(self, name)
+        if self.image_size is not None:
+            kw["image_size"] = tuple(self.image_size)
+        return p.act_config(**kw)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -72,44 +133,36 @@ def _dist() -> tuple[int, int, int]:
     return world, rank, local
 
 
-def build_config(view: PolicyFrames, tc: ACTTrainConfig) -> ACTConfig:
-    kw = dict(camera_names=tuple(view.cameras), image_size=tuple(view.image_shape()), state_dim=view.state_dim,
-              action_dim=view.action_dim, use_audio=tc.use_audio)
-    if tc.use_audio:
-        kw["audio_n_mels"] = view.audio_features.n_mels
-    if tc.use_audio:
-        kw["n_audio_tokens"] = tc.audio_tokens
-    if tc.chunk_size:
-        kw["chunk_size"] = tc.chunk_size
-    return ACTConfig.paper(**kw) if tc.preset == "paper" else ACTConfig.small(**kw)
+def build_config(dataset, tc: ACTTrainConfig) -> ACTConfig:
+    """The ``ACTConfig`` that training ``tc`` on ``dataset`` makes: the preset's declaration plus the
+    dataset's cameras, image size, state/action sizes, control rate and audio rate."""
+    tc = tc.resolved()
+    return config_for_dataset(dataset, tc.declared_config(), cameras=[tc.camera] if tc.camera else None,
+                              image_size=tc.image_size, audio_features=tc.model_overrides.get("audio_features"))
+
+
+def train_record(tc: ACTTrainConfig, config: ACTConfig, dataset, world: int = 1) -> dict:
+    """What ``train_config.json`` holds: the resolved training config (preset name and every recipe value),
+    the preset's own entry and the resulting ACTConfig."""
+    tc = tc.resolved()
+    return {"train": tc.to_dict(), "preset": get_preset(tc.preset).to_dict(), "act": config.to_dict(),
+            "dataset": str(dataset), "world_size": world}
 
 
 def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, resume: bool = False,
               progress: bool = True) -> dict:
-    tc = tc or ACTTrainConfig()
+    tc = (tc or ACTTrainConfig()).resolved()
     world, rank, local = _dist()
     device = torch.device(f"cuda:{local}" if tc.device == "cuda" else tc.device)
     out = Path(out)
     torch.manual_seed(tc.seed + rank)
     np.random.seed(tc.seed + rank)
 
-    preset_chunk = tc.chunk_size or (100 if tc.preset == "paper" else 50)
-    # Audio features default to the paper's policy settings at the recording's own rate.
-    view = PolicyFrames(dataset, cameras=[tc.camera] if tc.camera else None, chunk_size=preset_chunk,
-                        audio="logmel" if tc.use_audio else None,
-                        audio_window=_audio_window(tc.audio_window_s), state_velocity=tc.state_velocity)
-    if tc.preset == "small" and view.image_shape()[0] > 128:
-        view.image_size = (96, 128)  # the small preset's images; frames are resized per sample
-    config = build_config(view, tc)
+    config = build_config(dataset, tc)
+    view = policy_frames(dataset, config)  # the view the config declares
     stats = view.stats()
-    feature_config = {"audio_window_s": tc.audio_window_s, "cameras": list(view.cameras),
-                      "state_velocity": tc.state_velocity,
-                      "image_size": list(view.image_shape()), "control_rate_hz": view.control_rate_hz}
-    if tc.use_audio:
-        feature_config["logmel"] = view.audio_features.to_dict()
-        feature_config["audio_mean"] = stats["observation.audio"]["mean"].tolist()
-        feature_config["audio_std"] = stats["observation.audio"]["std"].tolist()
-    policy_stats = {k: stats[k] for k in ("observation.state", "action")}
+    normalizer = ACTNormalizer(config, stats).to(device)
+    policy_stats = normalizer.stats()
 
     model = ACT(config).to(device)
     opt = make_optimizer(model, config)
@@ -149,14 +202,11 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                             num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
                             generator=torch.Generator().manual_seed(tc.seed + step))
     shift_gen = torch.Generator().manual_seed(tc.seed * 1_000_003 + rank * 7919 + step)
-    audio_mean = torch.tensor(feature_config.get("audio_mean", [0.0]))
-    audio_std = torch.tensor(feature_config.get("audio_std", [1.0]))
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "act": config.to_dict(),
-                                                           "dataset": str(dataset), "world_size": world}, indent=1))
-    bar = tqdm(total=tc.steps, initial=step, desc=f"train act ({'vision+audio' if tc.use_audio else 'vision only'})",
-               unit="step", disable=not progress or rank != 0)
+        (out / "train_config.json").write_text(json.dumps(train_record(tc, config, dataset, world), indent=1))
+    bar = progress_bar(total=tc.steps, initial=step, desc=f"train act ({'vision+audio' if tc.use_audio else 'vision only'})",
+                       unit="step", disable=not progress or rank != 0)
     t0, steps_run = time.perf_counter(), 0
     epoch = 0
     running = []
@@ -170,9 +220,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
             if tc.image_shift_px:
                 for key in config.image_keys:
                     batch[key] = random_shift(batch[key], tc.image_shift_px, generator=shift_gen)
-            batch = normalize_batch(batch, policy_stats)
-            if tc.use_audio:
-                batch["observation.audio"] = normalize_audio(batch["observation.audio"], audio_mean.to(device), audio_std.to(device))
+            batch = normalizer(batch)
             ddp.train()
             loss, parts = model.compute_loss(batch, forward=ddp)
             opt.zero_grad(set_to_none=True)
@@ -196,7 +244,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                 bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}")
             bar.update(1)
             if rank == 0 and (step % tc.save_every == 0 or step == tc.steps):
-                _save(out, model, config, policy_stats, feature_config, opt, history, step)
+                _save(out, model, config, normalizer, opt, history, step)
         epoch += 1
     bar.close()
     elapsed = time.perf_counter() - t0
@@ -255,49 +303,22 @@ class _Epochs:
         return iter(self.make())
 
 
-def _audio_window(seconds: float):
-    from miccheck_data.windowing import WindowSpec
-
-    return WindowSpec(seconds, align="causal")
-
-
-def _save(out: Path, model, config, stats, feature_config, opt, history, step) -> None:
-    ACTPolicy(model, config, stats, feature_config, device=next(model.parameters()).device).save(out)
+def _save(out: Path, model, config, normalizer, opt, history, step) -> None:
+    ACTPolicy(model, config, normalizer, device=next(model.parameters()).device).save(out)
     model.train()
     torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "history": history, "step": step},
                out / "checkpoint.pt")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Train ACT (use with torchrun for several processes)")
-    ap.add_argument("--dataset", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--batch-size", type=int, default=16)
-    ap.add_argument("--preset", choices=("small", "paper"), default="small")
-    ap.add_argument("--no-audio", action="store_true")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--audio-window", type=float, default=AUDIO_WINDOW_S)
-    ap.add_argument("--audio-tokens", type=int, default=1)
-    ap.add_argument("--state-velocity", action="store_true")
-    ap.add_argument("--oversample-motion", type=float, default=0.0)
-    ap.add_argument("--image-shift", type=int, default=0, help="random-shift augmentation, pixels")
-    ap.add_argument("--resume", action="store_true")
-    a = ap.parse_args(argv)
-    r = train_act(a.dataset, a.out, ACTTrainConfig(steps=a.steps, batch_size=a.batch_size, preset=a.preset,
-                                                    use_audio=not a.no_audio, num_workers=a.workers,
-                                                    device=a.device, seed=a.seed, audio_window_s=a.audio_window,
-                                                    audio_tokens=a.audio_tokens, state_velocity=a.state_velocity,
-                                                    oversample_motion=a.oversample_motion,
-                                                    image_shift_px=a.image_shift),
-                  resume=a.resume)
-    if int(os.environ.get("RANK", "0")) == 0:
-        print(json.dumps(r))
+    """The torchrun entry: the arguments of ``miccheck train act`` (one parser, one preset resolution)."""
+    from ..cli import cmd_train_act, train_act_parser
+
+    args = train_act_parser().parse_args(argv)
+    code = cmd_train_act(args, quiet=int(os.environ.get("RANK", "0")) != 0)
     if torch.distributed.is_initialized():
         torch.distributed.destroy_process_group()
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -1,0 +1,162 @@
+"""Named ACT recipes: one frozen object per documented configuration.
+
+A preset holds everything that makes a result: the model (``ACTConfig`` fields over the paper's
+table), what the policy reads (chunk, audio window and tokens, image size), how it is trained (steps,
+batch, oversampling; the learning-rate schedule is an ``ACTConfig`` field) and how it is run
+(``n_action_steps``, temporal ensembling). A field left ``None`` takes the paper's value
+(``ACTConfig``'s field default); the dataset supplies cameras, state/action sizes, the control rate
+and the recording's audio rate.
+
+    paper          the paper's table: ResNet-18, chunk 100, 0.2 s of audio in one token
+    small          a CPU-sized ACT for tests and demos
+    sound-sorting  the reported simulated sound-sorting table (small + 1.0 s of audio in 5 tokens,
+                   motion oversampling 3, 12000 steps, 40 of each 50-action chunk executed)
+
+``miccheck train act --preset NAME``, ``python -m miccheck_models.act.train`` (torchrun) and
+``benchmarks/bench_act_ablation.py`` all resolve a preset through ``ACTTrainConfig.from_preset``; the
+run folder keeps the resolved preset (``train_config.json``) and its ``ACTConfig`` (``config.json``),
+so ``miccheck eval act RUN`` runs the policy as the preset says.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Mapping
+
+if TYPE_CHECKING:
+    from .config import ACTConfig
+# No torch here: the `miccheck` parser lists the presets before it chooses the OpenMP policy.
+
+DEFAULT_PRESET = "paper"
+# ACTConfig fields a preset may not set: they come from the dataset.
+DATASET_FIELDS = ("camera_names", "image_size", "state_dim", "action_dim", "control_rate_hz")
+
+# ACTConfig names of the preset's view and evaluation fields.
+_VIEW_AND_EVAL = {"chunk_size": "chunk_size", "audio_window_s": "audio_window_s", "audio_tokens": "n_audio_tokens",
+                  "image_size": "image_size", "n_action_steps": "n_action_steps",
+                  "temporal_ensemble_coeff": "temporal_ensemble_coeff"}
+
+
+@dataclass(frozen=True)
+class ACTPreset:
+    """One recipe. ``None``: the paper's value (the ``ACTConfig`` default) or, for ``image_size``, the
+    dataset's own.
+
+    Args:
+        name: what ``--preset`` calls it.
+        summary: one line for ``--help`` and the run folder.
+        model: ``ACTConfig`` fields over the paper's table (backbone, widths, optimiser, lr schedule).
+        chunk_size: actions per predicted chunk (``ACTConfig.action_delta_indices``).
+        audio_window_s: seconds of audio ending at each control frame.
+        audio_tokens: encoder tokens the audio window is split into (``ACTConfig.n_audio_tokens``).
+        image_size: (H, W) every camera is resized to.
+        steps: optimiser steps.
+        batch_size: frames per step.
+        oversample_motion: K of ``ACTTrainConfig.oversample_motion`` (0: uniform sampling).
+        n_action_steps: actions executed from each chunk before predicting again (None: whole chunks).
+        temporal_ensemble_coeff: ACT's temporal ensembling coefficient (None: off).
+    """
+
+    name: str
+    summary: str
+    model: Mapping[str, Any] = field(default_factory=dict)
+    chunk_size: int | None = None
+    audio_window_s: float | None = None
+    audio_tokens: int | None = None
+    image_size: tuple[int, int] | None = None
+    steps: int = 3000
+    batch_size: int = 16
+    oversample_motion: float = 0.0
+    n_action_steps: int | None = None
+    temporal_ensemble_coeff: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model", MappingProxyType(dict(self.model)))
+        taken = sorted(set(self.model) & (set(DATASET_FIELDS) | set(_VIEW_AND_EVAL.values())))
+        if taken:
+            raise ValueError(f"preset {self.name!r}: set {taken} through the preset's own fields or the dataset")
+
+    def model_settings(self) -> dict[str, Any]:
+        """The ``ACTConfig`` fields this preset sets (model, view and evaluation), by ACTConfig name."""
+        out = dict(self.model)
+        for field_name, config_name in _VIEW_AND_EVAL.items():
+            value = getattr(self, field_name)
+            if value is not None:
+                out[config_name] = tuple(value) if field_name == "image_size" else value
+        return out
+
+    def act_config(self, **overrides: Any) -> "ACTConfig":
+        """``ACTConfig`` of this preset, updated by ``overrides`` (ACTConfig field names)."""
+        from .config import ACTConfig
+
+        return ACTConfig._preset(self.model_settings(), overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: tuples become lists."""
+        def plain(value):
+            return list(value) if isinstance(value, tuple) else value
+
+        d = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        d["model"] = {k: plain(v) for k, v in self.model.items()}
+        return d
+
+
+PAPER = ACTPreset(
+    name="paper",
+    summary="the paper's table: ResNet-18, dim 512, chunk 100, 0.2 s of audio in one token",
+)
+
+# Why each setting (measured; the stories are in docs/architecture.md): the tiny backbone is trained from
+# scratch, so it gets the transformer's lr; 32 soft-argmax keypoints place the cap to within a grasp; the
+# decoder stream starting from the queries plus the encoded state learns motion within a chunk (the shake).
+SMALL = ACTPreset(
+    name="small",
+    summary="CPU-sized: tiny conv backbone at 96x128, dim 128, chunk 50, 32 image keypoints, cosine lr 3e-4",
+    model={
+        "backbone": "tiny",
+        "dim_model": 128,
+        "n_heads": 4,
+        "dim_feedforward": 256,
+        "n_encoder_layers": 2,
+        "n_decoder_layers": 1,
+        "latent_dim": 16,
+        "n_vae_encoder_layers": 1,
+        "audio_channels": (16, 32, 64),
+        "n_image_keypoints": 32,
+        "decoder_input": "queries+state",
+        "optimizer_lr": 3e-4,
+        "optimizer_lr_backbone": 3e-4,
+        "lr_schedule": "cosine",
+        "lr_warmup_steps": 200,
+    },
+    chunk_size=50,
+    image_size=(96, 128),
+)
+
+# The reported sound-sorting table (benchmarks/bench_act_ablation.py): 1.0 s of audio in 5 tokens (5 x 0.2 s),
+# frames drawn by chunk acceleration (without it the policy never learned the shake), 40 of each chunk's
+# 50 actions executed (chosen on scene sets 4000 and 5000, which the table does not use).
+SOUND_SORTING = dataclasses.replace(
+    SMALL,
+    name="sound-sorting",
+    summary="the reported sound-sorting table: small + 1.0 s of audio in 5 tokens, oversampling 3, "
+            "12000 steps, 40 actions per chunk",
+    audio_window_s=1.0,
+    audio_tokens=5,
+    steps=12000,
+    oversample_motion=3.0,
+    n_action_steps=40,
+)
+
+PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING)}
+
+
+def get_preset(preset: str | ACTPreset) -> ACTPreset:
+    """The preset called ``preset`` (or ``preset`` itself); ``ValueError`` naming the known ones."""
+    if isinstance(preset, ACTPreset):
+        return preset
+    try:
+        return PRESETS[preset]
+    except KeyError:
+        raise ValueError(f"unknown ACT preset {preset!r}; known: {', '.join(PRESETS)}") from None
