@@ -1,6 +1,7 @@
 """The notebooks run top to bottom at small sizes (MICCHECK_NB_SMALL=1) and are committed without outputs.
 
-Each runs with nbclient in a fresh temporary working directory, on a kernel spec written for this
+Each runs with nbclient in a fresh temporary working directory, writing into the folder given as
+MICCHECK_NB_OUT, on a kernel spec written for this
 test's own interpreter (so a CI venv made by `make test` runs them with the project installed).
 """
 from __future__ import annotations
@@ -44,18 +45,21 @@ def kernel(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_notebook_runs(name, kernel, tmp_path):
+def test_notebook_runs(name, kernel, tmp_path, monkeypatch):
     import nbformat
     from nbclient import NotebookClient
 
-    work = tmp_path / "work"
+    work, cwd = tmp_path / "work", tmp_path / "cwd"
     work.mkdir()
+    cwd.mkdir()
+    monkeypatch.setenv("MICCHECK_NB_OUT", str(work))
     nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
-    client = NotebookClient(nb, kernel_name=kernel, timeout=300, resources={"metadata": {"path": str(work)}})
+    client = NotebookClient(nb, kernel_name=kernel, timeout=300, resources={"metadata": {"path": str(cwd)}})
     client.execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
     images = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if o.output_type in ("display_data", "execute_result") and "image/png" in o.get("data", {})]
     assert images, "every notebook shows at least one picture"
-    assert (work / "data").is_dir()  # everything it wrote stayed in its working directory
+    assert (work / "data").is_dir()  # it wrote into the folder it was given ...
+    assert list(cwd.iterdir()) == []  # ... and nothing into its working directory
