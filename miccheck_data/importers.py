@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from . import schema
 from .dataset import Dataset
 from .errors import DatasetError, MicCheckError
+from .progress import progress_bar
 from .writer import AudioSpec
 
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".aiff", ".aif")
@@ -171,7 +171,7 @@ def import_audio_files(folder: str | Path, out: str | Path, *, label_regex: str 
     train_ids, test_ids, written = [], [], 0
     try:
         with ds.deferred():
-            for path, episode_id, labels, info in tqdm(plan, desc="import", unit="file", disable=not progress):
+            for path, episode_id, labels, info in progress_bar(plan, desc="import", unit="file", disable=not progress):
                 (test_ids if test is not None and test.search(path.name) else train_ids).append(episode_id)
                 if episode_id in known:
                     continue

@@ -486,7 +486,7 @@ def export_hf(dataset, out: str | Path, *, license: str = "cc-by-4.0", pretty_na
     configs always hold every frame). Raises ``DatasetError`` for a folder that is not a dataset, an
     episode whose capture-block table does not cover its samples, or an existing ``out``.
     """
-    from tqdm.auto import tqdm
+    from ..progress import progress_bar
 
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     if not ds.entries:
@@ -514,7 +514,7 @@ def export_hf(dataset, out: str | Path, *, license: str = "cc-by-4.0", pretty_na
             import pyarrow as pa
 
             versions = set()
-            for index, (entry, ep) in enumerate(tqdm(list(zip(ds.entries, readers)), desc="export hf",
+            for index, (entry, ep) in enumerate(progress_bar(list(zip(ds.entries, readers)), desc="export hf",
                                                      unit="episode", disable=not progress)):
                 versions.add(str(ep.attrs["schema_version"]))
                 rng = ep.time_range_ns()

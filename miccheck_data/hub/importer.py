@@ -272,7 +272,7 @@ def import_hf(source, out: str | Path, *, revision: str | None = None, token: st
 
 def _rebuild(folder: Path, meta: dict, out: Path, *, cache_dir, progress: bool) -> Dataset:
     """The import proper: every row checked, every episode rebuilt in a staging folder renamed to ``out``."""
-    from tqdm.auto import tqdm
+    from ..progress import progress_bar
 
     episodes = load_config(folder, EPISODES_CONFIG, meta, cache_dir=cache_dir, exact=True)
     frames = load_config(folder, FRAMES_CONFIG, meta, cache_dir=cache_dir, exact=True) \
@@ -293,7 +293,7 @@ def _rebuild(folder: Path, meta: dict, out: Path, *, cache_dir, progress: bool) 
     with staged_folder(out, what="imported dataset") as root:
         ds = Dataset.create(root, name=dmeta["name"])
         paths = []
-        for i in tqdm(range(episodes.num_rows), desc="import hf", unit="episode", disable=not progress):
+        for i in progress_bar(range(episodes.num_rows), desc="import hf", unit="episode", disable=not progress):
             row = episodes[i]
             where = f"configs/{EPISODES_CONFIG}[{i}]"
             for c in row["cameras"] or []:

@@ -274,7 +274,7 @@ def export_lerobot(dataset, out: str | Path, *, chunks_size: int = DEFAULT_CHUNK
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
-    from tqdm.auto import tqdm
+    from ..progress import progress_bar
 
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     all_readers = ds.checked_readers()
@@ -319,7 +319,7 @@ def export_lerobot(dataset, out: str | Path, *, chunks_size: int = DEFAULT_CHUNK
             video_info: dict = {}
             audio_mics: dict = {}
             global_index = 0
-            for e, ep in enumerate(tqdm(readers, desc="export lerobot", unit="episode", disable=not progress)):
+            for e, ep in enumerate(progress_bar(readers, desc="export lerobot", unit="episode", disable=not progress)):
                 r = ep.robot
                 n = len(r)
                 t = r.time_ns.astype(np.int64)

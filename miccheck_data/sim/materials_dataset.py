@@ -9,9 +9,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from ..dataset import Dataset
+from ..progress import progress_bar
 from ..writer import AudioSpec
 from .materials import INTERACTIONS, MATERIALS, synthesize_take
 
@@ -33,7 +33,7 @@ def write_materials_dataset(out: str | Path, *, seed: int = 0, takes_per_class: 
     host_ns = 1_000_000_000
     with ds.deferred(), ProcessPoolExecutor(max(1, workers)) as pool:
         takes = pool.map(_take, jobs, chunksize=4) if workers > 1 else map(_take, jobs)
-        for (_, m, k, interaction, *_), take in tqdm(zip(jobs, takes), total=len(jobs), desc="synth materials",
+        for (_, m, k, interaction, *_), take in progress_bar(zip(jobs, takes), total=len(jobs), desc="synth materials",
                                                     unit="take", disable=not progress):
             material = MATERIALS[m]
             w = ds.new_episode(

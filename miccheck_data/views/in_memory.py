@@ -35,11 +35,11 @@ class InMemoryFrames(TorchDataset):
     """
 
     def __init__(self, view, *, batch_size: int = 64, num_workers: int = 0, progress: bool = True):
-        from tqdm.auto import tqdm
+        from ..progress import progress_bar
 
         loader = DataLoader(view, batch_size=batch_size, shuffle=False, num_workers=num_workers)
         parts: dict[str, list[torch.Tensor]] = defaultdict(list)
-        for batch in tqdm(loader, desc="read frames into memory", unit="batch", disable=not progress):
+        for batch in progress_bar(loader, desc="read frames into memory", unit="batch", disable=not progress):
             for key, value in batch.items():
                 parts[key].append(value if isinstance(value, torch.Tensor) else torch.as_tensor(value))
         self.tensors = {key: torch.cat(chunks) for key, chunks in parts.items()}

@@ -22,10 +22,10 @@ import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader
-from tqdm.auto import tqdm
 
 from miccheck_data import Dataset
 from miccheck_data.features import LogMelConfig
+from miccheck_data.progress import progress_bar
 from miccheck_data.views import AudioWindows
 from miccheck_data.windowing import WindowSpec
 
@@ -90,7 +90,7 @@ def compute_features(model: MelCNN, view, indices, *, batch_size: int = 64, num_
         # The workers need the cores; oversubscribed OpenMP threads spin and crawl.
         torch.set_num_threads(max(1, threads - num_workers))
     try:
-        for x, y in tqdm(loader, desc=desc, leave=False, unit="batch"):
+        for x, y in progress_bar(loader, desc=desc, leave=False, unit="batch"):
             feats.append(model.frontend.logmel_of(x))
             labels.append(y)
     finally:
@@ -184,7 +184,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     n = len(x_tr)
     train_windows = 0
     t_train = time.perf_counter()
-    bar = tqdm(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
+    bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
     for epoch in bar:
         model.train()
         perm = torch.randperm(n, generator=gen)
