@@ -241,7 +241,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                 history["kl"].append(float(arr[:, 2].mean()))
                 history["lr"].append(base_lrs[0] * factor)
                 running = []
-                bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}")
+                bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}", refresh=False)
             bar.update(1)
             if rank == 0 and (step % tc.save_every == 0 or step == tc.steps):
                 _save(out, model, config, normalizer, opt, history, step)
