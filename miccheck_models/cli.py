@@ -138,7 +138,7 @@ def add_train_act_arguments(a) -> None:
     a.add_argument("--dataset", required=True, type=Path)
     a.add_argument("--out", required=True, type=Path)
     a.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET,
-                   help="; ".join(f"{p.name}: {p.summary}" for p in PRESETS.values()) + f" (default: {DEFAULT_PRESET})")
+                   help="; ".join(f"{p.name}: {p.describe()}" for p in PRESETS.values()) + f" (default: {DEFAULT_PRESET})")
     a.add_argument("--no-audio", action="store_true", help="the paper's ablation: audio tokens removed")
     a.add_argument("--camera", help="train on this camera only (default: every camera)")
     g = a.add_argument_group("preset overrides (default: the preset's value)")

@@ -7,10 +7,10 @@ batch, oversampling; the learning-rate schedule is an ``ACTConfig`` field) and h
 (``ACTConfig``'s field default); the dataset supplies cameras, state/action sizes, the control rate
 and the recording's audio rate.
 
-    paper          the paper's table: ResNet-18, chunk 100, 0.2 s of audio in one token
+    paper          the paper's table (the ACTConfig defaults)
     small          a CPU-sized ACT for tests and demos
-    sound-sorting  the reported simulated sound-sorting table (small + 1.0 s of audio in 5 tokens,
-                   motion oversampling 3, 12000 steps, 40 of each 50-action chunk executed)
+    sound-sorting  the reported simulated sound-sorting table: small with a longer audio window in
+                   several tokens, motion oversampling, more steps and part of each chunk executed
 
 ``miccheck train act --preset NAME``, ``python -m miccheck_models.act.train`` (torchrun) and
 ``benchmarks/bench_act_ablation.py`` all resolve a preset through ``ACTTrainConfig.from_preset``; the
@@ -92,6 +92,13 @@ class ACTPreset:
 
         return ACTConfig._preset(self.model_settings(), overrides)
 
+    def describe(self) -> str:
+        """``summary`` plus the preset's own view, training and evaluation values (for ``--help``)."""
+        names = ("chunk_size", "audio_window_s", "audio_tokens", "image_size", "steps", "batch_size",
+                 "oversample_motion", "n_action_steps", "temporal_ensemble_coeff")
+        values = [f"{n}={getattr(self, n)}" for n in names if getattr(self, n) not in (None, 0.0)]
+        return f"{self.summary}: {', '.join(values)}"
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: tuples become lists."""
         def plain(value):
@@ -104,7 +111,7 @@ class ACTPreset:
 
 PAPER = ACTPreset(
     name="paper",
-    summary="the paper's table: ResNet-18, dim 512, chunk 100, 0.2 s of audio in one token",
+    summary="the paper's table (ResNet-18, full-size transformer)",
 )
 
 # Why each setting (measured; the stories are in docs/architecture.md): the tiny backbone is trained from
@@ -112,7 +119,7 @@ PAPER = ACTPreset(
 # decoder stream starting from the queries plus the encoded state learns motion within a chunk (the shake).
 SMALL = ACTPreset(
     name="small",
-    summary="CPU-sized: tiny conv backbone at 96x128, dim 128, chunk 50, 32 image keypoints, cosine lr 3e-4",
+    summary="CPU-sized, for tests and demos (tiny conv backbone, small transformer, image keypoints)",
     model={
         "backbone": "tiny",
         "dim_model": 128,
@@ -134,14 +141,13 @@ SMALL = ACTPreset(
     image_size=(96, 128),
 )
 
-# The reported sound-sorting table (benchmarks/bench_act_ablation.py): 1.0 s of audio in 5 tokens (5 x 0.2 s),
-# frames drawn by chunk acceleration (without it the policy never learned the shake), 40 of each chunk's
-# 50 actions executed (chosen on scene sets 4000 and 5000, which the table does not use).
+# The reported sound-sorting table (benchmarks/bench_act_ablation.py): the audio window as five 0.2 s tokens,
+# frames drawn by chunk acceleration (without it the policy never learned the shake), part of each chunk
+# executed (the number chosen on scene sets 4000 and 5000, which the table does not use).
 SOUND_SORTING = dataclasses.replace(
     SMALL,
     name="sound-sorting",
-    summary="the reported sound-sorting table: small + 1.0 s of audio in 5 tokens, oversampling 3, "
-            "12000 steps, 40 actions per chunk",
+    summary="the reported sound-sorting table (small, longer audio in several tokens, motion oversampling)",
     audio_window_s=1.0,
     audio_tokens=5,
     steps=12000,
