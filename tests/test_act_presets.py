@@ -97,3 +97,31 @@ def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path):
     s = evaluate_act_sim(run, episodes_per_condition=1, max_steps=3, save_frames=False)  # `miccheck eval act`'s
     assert s["n_action_steps"] == 40 and s["control_rate_hz"] == config.control_rate_hz
     assert s["audio_rate"] == config.audio_sample_rate
+
+
+def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, monkeypatch):
+    import numpy as np
+
+    import miccheck_data.sim.sound_sorting as sim
+    from miccheck_data.features import LogMelConfig
+    from miccheck_models.act.config import ACTConfig
+    from miccheck_models.act.evaluate import evaluate_act_sim
+    from miccheck_models.act.policy import ACTPolicy
+
+    config = ACTConfig.small(camera_names=("front",), control_rate_hz=25.0, audio_window_s=1.0,
+                             audio_features=LogMelConfig.policy(sample_rate=16_000))
+    stats = {"observation.state": {"mean": np.zeros(6), "std": np.ones(6)},
+             "action": {"mean": np.zeros(6), "std": np.ones(6)},
+             "observation.audio": {"mean": np.zeros(32), "std": np.ones(32)}}
+    run = ACTPolicy.from_config(config, stats).save(tmp_path / "run")
+    seen = {}
+    real = sim.evaluate_policy
+
+    def spy(policy_fn, **kw):
+        seen.update(kw)
+        return real(policy_fn, **kw)
+
+    monkeypatch.setattr(sim, "evaluate_policy", spy)
+    s = evaluate_act_sim(run, episodes_per_condition=1, max_steps=3, save_frames=False)
+    assert (seen["control_rate_hz"], seen["audio_rate"], seen["history_s"]) == (25.0, 16_000, 1.0)
+    assert seen["image_size"] == (96, 128) and s["audio_rate"] == 16_000
