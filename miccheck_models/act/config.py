@@ -199,7 +199,7 @@ class ACTConfig:
 
     @classmethod
     def small(cls, **overrides: Any) -> "ACTConfig":
-        """The CPU-sized ACT of ``presets.SMALL`` (tiny conv backbone at 96x128, dim 128, chunk 50, ...)."""
+        """The CPU-sized ACT of ``presets.SMALL`` (for tests and demos)."""
         from .presets import SMALL
 
         return SMALL.act_config(**overrides)
