@@ -21,7 +21,7 @@ from typing import Iterator
 from . import manifest as manifest_check
 from . import schema
 from .errors import DatasetError, EpisodeExistsError, is_disk_full
-from .reader import EpisodeReader, check_version
+from .reader import EpisodeReader
 from .stats import RunningStats
 from .writer import EpisodeWriter
 

@@ -228,7 +228,7 @@ class EpisodeWriter:
         """Abandon the file after a failed write; returns the error to raise (also kept)."""
         self._abandon()
         self._release_lock()
-        keep = f"the recording up to its last flush is kept in this file: run `miccheck recover` on it"
+        keep = "the recording up to its last flush is kept in this file: run `miccheck recover` on it"
         if is_disk_full(exc):
             err: MicCheckError = DiskFullError(self.partial_path, None,
                                                f"disk full (No space left on device); {keep} once there is free space")

@@ -1,7 +1,6 @@
 """Model subcommands of ``miccheck``: train, eval, classify, demo."""
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 

@@ -187,29 +187,13 @@ def push_model(run: str | Path, repo_id: str, *, private: bool = False, revision
 def pull_model(repo_id: str, *, revision: str | None = None, local_dir: str | Path | None = None,
                token: str | None = None, endpoint: str | None = None) -> Path:
     """Download a pushed run; returns the folder (``MelCNN.from_pretrained`` / ``ACTPolicy.load`` read it)."""
-    from huggingface_hub import snapshot_download
-    from huggingface_hub.errors import RepositoryNotFoundError, RevisionNotFoundError
-
     from miccheck_data.hub._common import looks_like_repo_id
-    from miccheck_data.hub.network import hub_error, is_network_error
+    from miccheck_data.hub.network import download_snapshot
 
     if not looks_like_repo_id(repo_id):
         raise MicCheckError(repo_id, None, "not a Hub repo id of the form owner/name")
-    made = local_dir is None or not Path(local_dir).exists()
-    target = Path(local_dir) if local_dir else Path(tempfile.mkdtemp(prefix="miccheck-model-"))
-    try:
-        snapshot_download(repo_id=repo_id, repo_type="model", revision=revision, token=token, endpoint=endpoint,
-                          local_dir=target)
-    except Exception as exc:
-        if made:  # a failed download leaves no folder behind that it created
-            shutil.rmtree(target, ignore_errors=True)
-        if isinstance(exc, RevisionNotFoundError):
-            raise MicCheckError(repo_id, "revision", f"no revision {revision!r}") from None
-        if isinstance(exc, RepositoryNotFoundError):
-            raise MicCheckError(repo_id, None, "no such model repo on the Hub (or no access to it)") from None
-        if is_network_error(exc):
-            raise hub_error(repo_id, "download", exc, endpoint=endpoint, token=token) from None
-        raise
+    target = download_snapshot(repo_id, "model", revision=revision, token=token, endpoint=endpoint,
+                               local_dir=local_dir)
     run_kind(target)  # a clear error when the repo is not a MicCheck model
     return target
 

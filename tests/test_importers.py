@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from miccheck_data import Dataset
 from miccheck_data.errors import MicCheckError
 from miccheck_data.importers import episode_ids, import_audio_files, wav_declared_frames
 from miccheck_data.schema import is_episode_id

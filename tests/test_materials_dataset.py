@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from miccheck_data import Dataset
 from miccheck_data.sim.materials import INTERACTIONS, MATERIALS
 from miccheck_data.sim.materials_dataset import write_materials_dataset
 from miccheck_data.validate import validate_path

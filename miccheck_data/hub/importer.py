@@ -11,7 +11,6 @@ built under a temporary name and renamed when complete.
 from __future__ import annotations
 
 import shutil
-import tempfile
 from pathlib import Path
 
 import h5py
@@ -41,27 +40,10 @@ def resolve_source(source, *, revision: str | None = None, token: str | None = N
         return path
     if not looks_like_repo_id(str(source)):
         raise DatasetError(source, None, "no such folder, and not a Hub repo id of the form owner/name")
-    from huggingface_hub import snapshot_download
-    from huggingface_hub.errors import RepositoryNotFoundError, RevisionNotFoundError
+    from .network import download_snapshot
 
-    from .network import hub_error, is_network_error
-
-    made = download_dir is None or not Path(download_dir).exists()
-    target = Path(download_dir) if download_dir else Path(tempfile.mkdtemp(prefix="miccheck-hub-"))
-    try:
-        snapshot_download(repo_id=str(source), repo_type="dataset", revision=revision, token=token,
-                          local_dir=target, endpoint=endpoint)
-    except Exception as exc:
-        if made:  # a failed download leaves no folder behind that it created
-            shutil.rmtree(target, ignore_errors=True)
-        if isinstance(exc, RevisionNotFoundError):
-            raise DatasetError(source, "revision", f"the Hub repo has no revision {revision!r}") from None
-        if isinstance(exc, RepositoryNotFoundError):
-            raise DatasetError(source, None, "no such dataset repo on the Hub (or no access to it)") from None
-        if is_network_error(exc):
-            raise hub_error(str(source), "download", exc, endpoint=endpoint, token=token) from None
-        raise
-    return target
+    return download_snapshot(str(source), "dataset", revision=revision, token=token, endpoint=endpoint,
+                             local_dir=download_dir)
 
 
 def check_export(folder: Path, *, verify: bool = True) -> dict:

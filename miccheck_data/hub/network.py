@@ -15,10 +15,13 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
+import tempfile
+from pathlib import Path
 
 from ..errors import MicCheckError
 
-__all__ = ["is_network_error", "hub_error", "hub_endpoint", "scrub"]
+__all__ = ["is_network_error", "hub_error", "hub_endpoint", "scrub", "download_snapshot"]
 
 # Modules whose exceptions are network or Hub failures (``httpx2`` is the HTTP client huggingface_hub uses).
 _NETWORK_MODULES = ("huggingface_hub", "httpx", "httpx2", "httpcore", "requests", "urllib3", "hf_xet")
@@ -93,3 +96,29 @@ def hub_error(repo_id: str | None, step: str, exc: BaseException, *, endpoint: s
             first = f"{type(cause).__name__}: {first}" if first else type(cause).__name__
         problem = f"cannot reach the Hub at {where} ({first[:300]})"
     return MicCheckError(repo_id, step, scrub(problem, token))
+
+
+def download_snapshot(repo_id: str, repo_type: str, *, revision: str | None = None, token: str | None = None,
+                      endpoint: str | None = None, local_dir: str | Path | None = None) -> Path:
+    """``huggingface_hub.snapshot_download`` of a ``repo_type`` ("dataset" or "model") repo into
+    ``local_dir`` (a new temporary folder by default), with its failures as one-line MicCheck errors:
+    no such repo, no such revision, or the network. A failed download leaves no folder it created."""
+    from huggingface_hub import snapshot_download
+    from huggingface_hub.errors import RepositoryNotFoundError, RevisionNotFoundError
+
+    made = local_dir is None or not Path(local_dir).exists()
+    target = Path(local_dir) if local_dir else Path(tempfile.mkdtemp(prefix=f"miccheck-{repo_type}-"))
+    try:
+        snapshot_download(repo_id=repo_id, repo_type=repo_type, revision=revision, token=token,
+                          local_dir=target, endpoint=endpoint)
+    except Exception as exc:
+        if made:
+            shutil.rmtree(target, ignore_errors=True)
+        if isinstance(exc, RevisionNotFoundError):
+            raise MicCheckError(repo_id, "revision", f"the Hub {repo_type} repo has no revision {revision!r}") from None
+        if isinstance(exc, RepositoryNotFoundError):
+            raise MicCheckError(repo_id, None, f"no such {repo_type} repo on the Hub (or no access to it)") from None
+        if is_network_error(exc):
+            raise hub_error(repo_id, "download", exc, endpoint=endpoint, token=token) from None
+        raise
+    return target
