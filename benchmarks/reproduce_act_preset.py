@@ -8,11 +8,12 @@ Runs, each as its own process (the user's path, no flag beyond the preset and th
     miccheck train act --dataset DATA --out RUN --preset PRESET
     miccheck eval act RUN --sim sound-sorting --episodes N --seed S      (for each scene seed S)
 
-and writes ``benchmarks/results/act_<preset>_demos<seed>.json``: the commands, seeds, commit, date,
+and writes ``benchmarks/results/act_<preset>_demos<seed>[_vision_only]_scenes<seeds>.json``: the commands, seeds, commit, date,
 machine, load average before and after, training time, and per condition the successes pooled over
 the scene sets with a 95% Wilson interval, grasp misses and wrong bins counted apart, chance (0.5: a
 policy that grasps every cap and picks a bin at random) beside them. Pass ``--run`` to evaluate a run
-trained before (the training is then not repeated). Run it alone: a second busy process on 2 cores
+trained before (the training is then not repeated); ``--no-audio`` runs the vision-only arm, the control
+that removes the signal. Run it alone: a second busy process on 2 cores
 slows OpenMP training several times over.
 """
 from __future__ import annotations
@@ -67,7 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scene-seeds", type=int, nargs="+", default=[71, 72])
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per condition and scene set")
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "reproduce")
-    ap.add_argument("--run", type=Path, help="a run trained before with this preset and demo seed")
+    ap.add_argument("--no-audio", action="store_true", help="the vision-only arm (train act --no-audio): the control")
+    ap.add_argument("--run", type=Path, help="a run trained before with this preset, demo seed and arm")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
@@ -75,12 +77,15 @@ def main(argv=None) -> int:
     print(f"load average before: {load_before}", flush=True)
     log: list[dict] = []
     data = args.work / f"demos{args.demo_seed}"
-    run_dir = args.run or args.work / f"{args.preset}_demos{args.demo_seed}"
+    arm = "vision" if args.no_audio else "vision+audio"
+    tag = f"{args.preset}_demos{args.demo_seed}" + ("_vision_only" if args.no_audio else "")
+    run_dir = args.run or args.work / tag
     if args.run is None:
         if not (data / "manifest.json").exists():
             run([*MICCHECK, "synth", "sound-sorting", str(data), "--episodes", str(args.demos),
                  "--seed", str(args.demo_seed)], log)
-        run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", args.preset], log)
+        run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", args.preset,
+             *(["--no-audio"] if args.no_audio else [])], log)
     evals = []
     for s in args.scene_seeds:
         out = run_dir / f"eval_seed{s}"
@@ -100,7 +105,7 @@ def main(argv=None) -> int:
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     train_cfg = json.loads((run_dir / "train_config.json").read_text()) if (run_dir / "train_config.json").exists() else {}
     result = {
-        "name": f"act_{args.preset}_demos{args.demo_seed}",
+        "name": f"act_{tag}_scenes{'-'.join(map(str, args.scene_seeds))}", "arm": arm,
         "command": " ".join(["python", "benchmarks/reproduce_act_preset.py", *(argv if argv is not None else sys.argv[1:])]),
         "steps": log, "preset": args.preset, "demo_seed": args.demo_seed, "demos": args.demos,
         "scene_seeds": args.scene_seeds, "episodes_per_condition_per_scene_set": args.episodes,
