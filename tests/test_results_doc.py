@@ -1,0 +1,26 @@
+"""docs/results.md is generated from benchmarks/results/*.json and is never out of date."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_results_doc_matches_the_result_files():
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "results_table.py"), "--check"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_every_result_file_names_its_command_seeds_commit_and_machine():
+    import json
+
+    for p in sorted((ROOT / "benchmarks" / "results").glob("*.json")):
+        r = json.loads(p.read_text())
+        for key in ("command", "commit", "date", "machine", "load_average_before"):
+            assert key in r, f"{p.name}: no {key!r}"
+        for cond in r.get("conditions", {}).values():
+            lo, hi = cond["ci95"]
+            assert lo <= cond["success_rate"] <= hi, f"{p.name}: interval does not hold its rate"
