@@ -16,9 +16,8 @@ import cv2
 import numpy as np
 import pytest
 
-from miccheck_data.sim.materials import synthesize_take
-from miccheck_data.sim.materials_dataset import write_materials_dataset
-from miccheck_data.sim.sound_sorting import (
+from recorders.sim.materials import synthesize_take, write_materials_dataset
+from recorders.sim.sound_sorting import (
     HOME_POSE,
     ScriptedExpert,
     SoundSortingSim,
