@@ -66,9 +66,9 @@ def main() -> None:
     set_openmp_wait_policy(None)  # before torch loads: training has the cores (2x faster than passive)
     args = parse_args()
     from miccheck_data import Dataset
-    from miccheck_data.sim.sound_sorting import write_demonstrations
     from miccheck_models.act.evaluate import evaluate_act_sim
     from miccheck_models.act.train import train_act
+    from recorders.sim.sound_sorting import write_demonstrations
 
     data = args.out / "demos"
     if not Dataset.is_dataset(data):

@@ -31,7 +31,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("runs/train_rate"))
     args = ap.parse_args()
     from miccheck_data import Dataset
-    from miccheck_data.sim.sound_sorting import write_demonstrations
+    from recorders.sim.sound_sorting import write_demonstrations
 
     demos = args.out / "demos"
     if not Dataset.is_dataset(demos):

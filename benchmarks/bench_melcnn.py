@@ -47,7 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     results = {}
     if not args.skip_sim:
-        from miccheck_data.sim.materials_dataset import write_materials_dataset
+        from recorders.sim.materials import write_materials_dataset
 
         data = args.out / "materials"
         if not Dataset.is_dataset(data):

@@ -1,28 +1,13 @@
-"""Data subcommands beyond the schema tools: simulated datasets and imports."""
+"""Data subcommands beyond the schema tools: imports, Hub export and publishing.
+
+(``synth``, the simulated datasets, comes from ``recorders``: ``recorders/sim/cli.py``.)
+"""
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
 from .cli_types import positive
-
-
-def cmd_synth_materials(args) -> int:
-    from .sim.materials_dataset import write_materials_dataset
-
-    ds = write_materials_dataset(args.out, seed=args.seed, takes_per_class=args.takes_per_class,
-                                 duration_s=args.seconds)
-    print(f"wrote {len(ds)} episodes to {ds.root} ({sum(e['duration_s'] for e in ds.entries):.0f} s of audio)")
-    return 0
-
-
-def cmd_synth_sound_sorting(args) -> int:
-    from .sim.sound_sorting import write_demonstrations
-
-    summary = write_demonstrations(args.out, episodes=args.episodes, seed=args.seed,
-                                   image_size=(args.height, args.width))
-    print(f"wrote {args.episodes} demonstrations to {args.out}: {summary}")
-    return 0
 
 
 def cmd_import_wav(args) -> int:
@@ -39,23 +24,6 @@ def cmd_import_wav(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("synth", help="generate simulated datasets (the embedded defaults)")
-    ss = p.add_subparsers(dest="what", metavar="WHAT")
-    ss.required = True
-    m = ss.add_parser("materials", help="the simulated material benchmark (9 objects + blank, 4 interactions)")
-    m.add_argument("out", type=Path)
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--takes-per-class", type=positive(int), default=40, help="takes per class, spread over the 4 interactions")
-    m.add_argument("--seconds", type=positive(float), default=4.0, help="length of each take")
-    m.set_defaults(func=cmd_synth_materials)
-    s = ss.add_parser("sound-sorting", help="scripted demonstrations of the sound-sorting task")
-    s.add_argument("out", type=Path)
-    s.add_argument("--episodes", type=positive(int), default=20)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--height", type=positive(int), default=96)
-    s.add_argument("--width", type=positive(int), default=128)
-    s.set_defaults(func=cmd_synth_sound_sorting)
-
     p = sub.add_parser("import-wav", help="import a folder of audio files as episodes")
     p.add_argument("folder", type=Path)
     p.add_argument("out", type=Path)

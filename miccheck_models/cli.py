@@ -76,7 +76,7 @@ def cmd_classify(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from miccheck_data.sim.materials_dataset import write_materials_dataset
+    from miccheck_data.cli import main as miccheck
 
     from .melcnn.train import TrainConfig, train_melcnn
 
@@ -85,7 +85,11 @@ def cmd_demo(args) -> int:
     t0 = time.perf_counter()
     if not (data / "manifest.json").exists():
         print(f"[1/2] synthesising the material benchmark into {data} ...")
-        write_materials_dataset(data, seed=args.seed, takes_per_class=args.takes_per_class)
+        # `miccheck synth materials`, in this process: the simulators are recorders, which models never import.
+        rc = miccheck(["synth", "materials", str(data), "--seed", str(args.seed),
+                       "--takes-per-class", str(args.takes_per_class)])
+        if rc:
+            return rc
     else:
         print(f"[1/2] using the existing material benchmark in {data}")
     t1 = time.perf_counter()

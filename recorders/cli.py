@@ -1,4 +1,4 @@
-"""Recording subcommands of ``miccheck`` (devices, calibrate, record).
+"""Recording subcommands of ``miccheck`` (devices, calibrate, record; synth from ``sim/cli.py``).
 
 Loaded through the ``miccheck.commands`` entry point; handlers import the
 heavy modules (OpenCV, PortAudio, h5py) only when they run.
@@ -30,6 +30,10 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("--no-cameras", action="store_true", help="do not probe /dev/video* (opening cameras can be slow)")
     p.set_defaults(func=cmd_devices)
+
+    from .sim.cli import add_synth_commands
+
+    add_synth_commands(sub)
 
     try:
         from .so101.cli import add_calibrate_command

@@ -80,9 +80,9 @@ def test_unknown_preset_and_setting_are_errors():
 
 
 def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path):
-    from miccheck_data.sim.sound_sorting import write_demonstrations
     from miccheck_models.act.evaluate import evaluate_act_sim
     from miccheck_models.act.policy import ACTPolicy
+    from recorders.sim.sound_sorting import write_demonstrations
 
     demos, run = tmp_path / "demos", tmp_path / "run"
     write_demonstrations(demos, episodes=2, seed=0)
@@ -102,7 +102,7 @@ def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path):
 def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, monkeypatch):
     import numpy as np
 
-    import miccheck_data.sim.sound_sorting as sim
+    import recorders.sim.sound_sorting as sim
     from miccheck_data.features import LogMelConfig
     from miccheck_models.act.config import ACTConfig
     from miccheck_models.act.evaluate import evaluate_act_sim

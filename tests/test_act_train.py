@@ -17,7 +17,7 @@ from miccheck_models.act.train import ACTTrainConfig, train_act
 
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
-    from miccheck_data.sim.sound_sorting import write_demonstrations
+    from recorders.sim.sound_sorting import write_demonstrations
 
     root = tmp_path_factory.mktemp("ss") / "demos"
     write_demonstrations(root, episodes=2, seed=0)

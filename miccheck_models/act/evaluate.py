@@ -26,7 +26,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     run's, set by its preset); fewer re-plans more often and so corrects a reach sooner.
     ``max_steps``: control steps per episode (default: the simulator's 15 s).
     """
-    from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
+    # TODO(eval helper): models must not import recorders; this file is replaced by the recorded rollout path.
+    from recorders.sim.sound_sorting import evaluate_policy, frame_strip, save_video
 
     import torch
 

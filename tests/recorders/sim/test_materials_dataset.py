@@ -3,10 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from miccheck_data.sim.materials import INTERACTIONS, MATERIALS
-from miccheck_data.sim.materials_dataset import write_materials_dataset
 from miccheck_data.validate import validate_path
 from miccheck_data.views import AudioWindows
+from recorders.sim.materials import INTERACTIONS, MATERIALS, write_materials_dataset
 
 
 def test_materials_dataset_is_valid_labelled_and_seeded(tmp_path):

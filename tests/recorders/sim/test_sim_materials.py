@@ -1,11 +1,11 @@
-"""Tests for the simulated material benchmark synthesis (miccheck_data.sim.materials)."""
+"""Tests for the simulated material benchmark synthesis (recorders.sim.materials)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from miccheck_data.sim.materials import (
+from recorders.sim.materials import (
     COMPLIANT_MATERIALS,
     INTERACTIONS,
     MATERIALS,

@@ -2,10 +2,10 @@
 
 Trained policies are re-measured on the sound-sorting simulator, so its states, audio, images and events
 must stay bit-identical; the material synthesis feeds the Mel-CNN benchmark and is held to the same
-standard. The digests below were recorded from the code before the simulators moved out of
-``miccheck_data/sim/``. They depend on floating point results of numpy and on OpenCV's drawing and JPEG
-encoder, so they hold for the library versions named in ``RECORDED_WITH``; with other versions the test
-is skipped (re-record the digests from a known-good commit then, never from the code under test).
+standard. The digests below were recorded from the code before the simulators moved from
+``miccheck_data/sim/`` to ``recorders/sim/``. They depend on floating point results of numpy and on
+OpenCV's drawing and JPEG encoder, so they hold for the library versions named in ``RECORDED_WITH``;
+with other versions the test is skipped (re-record the digests from a known-good commit then, never from the code under test).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests for the simulated sound-sorting task (miccheck_data.sim.sound_sorting).
+"""Tests for the simulated sound-sorting task (recorders.sim.sound_sorting).
 
 The claims under test: episodes follow from the seed; the scripted expert sorts
 both conditions; the camera cannot tell the conditions apart (pixel-identical
@@ -12,7 +12,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from miccheck_data.sim import sound_sorting as ss
+from recorders.sim import sound_sorting as ss
 
 
 def _demo(seed, has_screw, *, decision=None, render=True, expert_seed=1):

@@ -1,0 +1,50 @@
+"""``miccheck synth``: simulated datasets (the embedded defaults), registered by ``recorders.cli``.
+
+    miccheck synth materials OUT [--seed S] [--takes-per-class N] [--seconds S]
+    miccheck synth sound-sorting OUT [--episodes N] [--seed S] [--height H] [--width W]
+
+Handlers import the simulators only when they run.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def cmd_synth_materials(args) -> int:
+    from .materials import write_materials_dataset
+
+    ds = write_materials_dataset(args.out, seed=args.seed, takes_per_class=args.takes_per_class,
+                                 duration_s=args.seconds)
+    print(f"wrote {len(ds)} episodes to {ds.root} ({sum(e['duration_s'] for e in ds.entries):.0f} s of audio)")
+    return 0
+
+
+def cmd_synth_sound_sorting(args) -> int:
+    from .sound_sorting import write_demonstrations
+
+    summary = write_demonstrations(args.out, episodes=args.episodes, seed=args.seed,
+                                   image_size=(args.height, args.width))
+    print(f"wrote {args.episodes} demonstrations to {args.out}: {summary}")
+    return 0
+
+
+def add_synth_commands(sub) -> None:
+    """Add ``synth materials`` and ``synth sound-sorting`` to the ``miccheck`` parser."""
+    from miccheck_data.cli_types import positive
+
+    p = sub.add_parser("synth", help="generate simulated datasets (the embedded defaults)")
+    ss = p.add_subparsers(dest="what", metavar="WHAT")
+    ss.required = True
+    m = ss.add_parser("materials", help="the simulated material benchmark (9 objects + blank, 4 interactions)")
+    m.add_argument("out", type=Path)
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--takes-per-class", type=positive(int), default=40, help="takes per class, spread over the 4 interactions")
+    m.add_argument("--seconds", type=positive(float), default=4.0, help="length of each take")
+    m.set_defaults(func=cmd_synth_materials)
+    s = ss.add_parser("sound-sorting", help="scripted demonstrations of the sound-sorting task")
+    s.add_argument("out", type=Path)
+    s.add_argument("--episodes", type=positive(int), default=20)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--height", type=positive(int), default=96)
+    s.add_argument("--width", type=positive(int), default=128)
+    s.set_defaults(func=cmd_synth_sound_sorting)
