@@ -34,6 +34,7 @@ F_REF = 2.0         # N, pad-only peak force at V_REF
 MODAL_GAIN = 200.0  # full-scale units per (N s) of impulse per unit modal amplitude
 SLAP_GAIN = 0.0008  # full-scale units per N of direct pad slap
 
+
 def hertz_pulse(T_s: float, F: float, sr: int) -> np.ndarray:
     L = max(2, int(math.ceil(T_s * sr)))
     t = (np.arange(L) + 0.5) / L

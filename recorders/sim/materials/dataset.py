@@ -14,7 +14,7 @@ from miccheck_data.dataset import Dataset
 from miccheck_data.progress import progress_bar
 from miccheck_data.writer import AudioSpec
 
-from ..pin_mic import STREAM, CaptureBlocks
+from ..pin_mic import SAMPLE_RATE, STREAM, CaptureBlocks
 from .synth import synthesize_take
 from .tables import INTERACTIONS, MATERIALS
 
@@ -26,7 +26,7 @@ def _take(args):
 
 
 def write_materials_dataset(out: str | Path, *, seed: int = 0, takes_per_class: int = 40, duration_s: float = 4.0,
-                            sample_rate: int = 48_000, workers: int = 2, progress: bool = True) -> Dataset:
+                            sample_rate: int = SAMPLE_RATE, workers: int = 2, progress: bool = True) -> Dataset:
     """Synthesise ``takes_per_class`` takes of each class (interactions in rotation) into dataset ``out``."""
     jobs = [(seed, m, k, INTERACTIONS[k % len(INTERACTIONS)], sample_rate, duration_s)
             for m in range(len(MATERIALS)) for k in range(takes_per_class)]

@@ -15,6 +15,7 @@ HOP = 256           # STFT hop (5.3 ms at 48 kHz)
 NFFT = 1024         # STFT frame
 CR = 64             # control-rate decimation: plan curves live at sr / 64
 
+
 def fast_len(n: int) -> int:
     """Smallest 2^a 3^b 5^c >= n (pocketfft is fastest on such sizes)."""
     best = 1 << (int(n - 1).bit_length())
@@ -63,7 +64,7 @@ def stft(x: np.ndarray) -> np.ndarray:
 
 
 def istft(X: np.ndarray, n: int, frames_idx: np.ndarray | None = None,
-           n_frames: int | None = None) -> np.ndarray:
+          n_frames: int | None = None) -> np.ndarray:
     """Inverse of stft.  With frames_idx, X holds only those frames (sparse)."""
     nf = X.shape[0] if frames_idx is None else int(n_frames)
     fr = np.fft.irfft(X, n=NFFT, axis=1) * sine_window()
@@ -92,7 +93,7 @@ NOISE_SCALE = math.sqrt(2.0 * NFFT)
 
 
 def add_tones_stft(X: np.ndarray, freq: np.ndarray, amp: np.ndarray, phase: np.ndarray,
-                    sr: int) -> None:
+                   sr: int) -> None:
     """Add sum_j A_j sin(phi_j) (slowly varying f_j, A_j) in the STFT domain.
 
     freq, amp, phase: (tones, frames), phase at the frame centres.  A windowed

@@ -17,6 +17,7 @@ from .plan import Plan
 
 AGC_TARGET = 0.05   # AGC reference RMS level (about -26 dBFS)
 
+
 @functools.lru_cache(maxsize=4)
 def ns_bands(sr: int, n_bands: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mel-spaced bands of the suppressor: band start bins, and for every bin

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..pin_mic import SAMPLE_RATE
 from .contact import contact_sound
 from .dsp import NFFT
 from .mic_chain import mic_chain
@@ -52,7 +53,7 @@ def _as_json(x: Any) -> Any:
 
 
 def synthesize_take(material: str, interaction: str, rng: np.random.Generator, *,
-                    sample_rate: int = 48000, duration_s: float = 4.0) -> SynthTake:
+                    sample_rate: int = SAMPLE_RATE, duration_s: float = 4.0) -> SynthTake:
     """Synthesise one take of ``interaction`` on ``material``.
 
     Deterministic given the state of ``rng`` (which it advances).  For

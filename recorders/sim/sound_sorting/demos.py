@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..pin_mic import CAPTURE_BLOCK, STREAM, CaptureBlocks
+from ..pin_mic import CAPTURE_BLOCK, SAMPLE_RATE, STREAM, CaptureBlocks
 from .env import SoundSortingSim
 from .expert import ScriptedExpert
 from .world import JOINT_NAMES, LABELS_BASE
@@ -14,7 +14,7 @@ from .world import JOINT_NAMES, LABELS_BASE
 
 def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: int = 0,
                          image_size: tuple[int, int] = (96, 128), camera_fps: float = 30.0,
-                         control_rate_hz: float = 50.0, audio_rate: int = 48000, audio_block: int = CAPTURE_BLOCK,
+                         control_rate_hz: float = 50.0, audio_rate: int = SAMPLE_RATE, audio_block: int = CAPTURE_BLOCK,
                          name: str = "sound-sorting", camera: str = "front", mic: str = STREAM,
                          log_impacts: bool = True, paired: bool = False) -> dict:
     """Record ``episodes`` expert demonstrations into a MicCheck dataset (created or appended to).

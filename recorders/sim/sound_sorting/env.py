@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..pin_mic import sample_time_ns, to_int16
+from ..pin_mic import SAMPLE_RATE, sample_time_ns, to_int16
 from .acoustics import GripperMic, Screw, coupling_to_mic
 from .render import Camera, SceneRenderer
 from .world import (
@@ -36,8 +36,6 @@ def seed_sequence(seed) -> np.random.SeedSequence:
     if isinstance(seed, (tuple, list)):
         return np.random.SeedSequence([int(s) for s in seed])
     return np.random.SeedSequence(int(seed))
-
-
 
 
 class SoundSortingSim:
@@ -76,7 +74,7 @@ class SoundSortingSim:
     """
 
     def __init__(self, seed, has_screw: bool, *, image_size: tuple[int, int] = (96, 128),
-                 control_rate_hz: float = 50.0, audio_rate: int = 48000, pixel_noise: float = 2.0,
+                 control_rate_hz: float = 50.0, audio_rate: int = SAMPLE_RATE, pixel_noise: float = 2.0,
                  start_time_ns: int = 1_000_000_000):
         self.has_screw = bool(has_screw)
         self.image_size = (int(image_size[0]), int(image_size[1]))

@@ -9,6 +9,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from ..pin_mic import SAMPLE_RATE
 from .env import SoundSortingSim
 
 
@@ -17,7 +18,7 @@ def evaluate_policy(policy_fn: Callable[[dict], np.ndarray], *, episodes_per_con
                     on_frame: Callable[[np.ndarray, dict], None] | None = None,
                     reset_fn: Callable[[dict], None] | None = None,
                     image_size: tuple[int, int] = (96, 128), control_rate_hz: float = 50.0,
-                    audio_rate: int = 48000, history_s: float = 0.5, stop_on_outcome: bool = True,
+                    audio_rate: int = SAMPLE_RATE, history_s: float = 0.5, stop_on_outcome: bool = True,
                     record_frames: bool = False, conditions: Iterable[str] = ("has_screw", "no_screw")) -> dict:
     """Run ``policy_fn`` closed loop on both conditions; returns success rates and outcomes.
 

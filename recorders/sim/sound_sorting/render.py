@@ -92,7 +92,6 @@ def box_pts(cx: float, cy: float, sx: float, sy: float, z: float) -> np.ndarray:
     return np.array([[cx - hx, cy - hy, z], [cx + hx, cy - hy, z], [cx + hx, cy + hy, z], [cx - hx, cy + hy, z]])
 
 
-
 class SceneRenderer:
     """One episode's look and the drawing of its frames.
 
