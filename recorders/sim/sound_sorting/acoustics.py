@@ -110,7 +110,6 @@ class GripperMic:
         self.pending[-n:] = 0.0
         return out * self.gain
 
-
     def contact_sound(self, kind: str, strength: float) -> np.ndarray:
         """The transient of a gripper event (``grasp``, ``release``) or the cap landing (``land``, ``strength``
         its speed in m/s), drawn from the microphone's stream."""

@@ -126,7 +126,6 @@ class SoundSortingSim:
         self.landed_in: str | None = None
         return self._observation(render=True, audio=np.zeros((0, 1), np.int16), audio_start=0)
 
-
     def time_at_step(self, k: int) -> int:
         """Simulated time (ns) of control step ``k`` of this episode (exact integer arithmetic)."""
         return self.t0_ns + (k * self._step_ns.numerator) // self._step_ns.denominator
@@ -138,7 +137,6 @@ class SoundSortingSim:
     def sample_time_ns(self, index: int) -> int:
         """Time (ns) of audio sample ``index`` of this episode (schema convention, integer)."""
         return sample_time_ns(self.t0_ns, index, self.audio_rate)
-
 
     # ----------------------------------------------------------------- step
     def step(self, action: np.ndarray, *, render: bool = True) -> dict:
@@ -284,7 +282,6 @@ class SoundSortingSim:
     def tool_position(self) -> np.ndarray:
         return forward_kinematics(self.q)["tool"]
 
-
     # -------------------------------------------------------------- drawing
     def render(self) -> np.ndarray:
         """RGB uint8 (H, W, 3) of the current state."""
@@ -302,7 +299,6 @@ class SoundSortingSim:
         q = self.q_prev + alpha * (self.q - self.q_prev)
         cap = self.cap_prev + alpha * (self.cap - self.cap_prev)
         return self._render(q, cap)
-
 
     def _render(self, q: np.ndarray, cap: np.ndarray) -> np.ndarray:
         """Draw the arm at joints ``q`` and the cap at ``cap`` (bottom centre) in this episode's scene."""

@@ -169,7 +169,6 @@ class SceneRenderer:
         n = np.clip(n, -255, 255)
         return np.maximum(n, 0).astype(np.uint8), np.maximum(-n, 0).astype(np.uint8)
 
-
     def draw(self, q: np.ndarray, cap: np.ndarray) -> np.ndarray:
         """Draw the arm at joints ``q`` and the cap at ``cap`` (bottom centre) over the background.
 
