@@ -10,12 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import Dataset
-from ..progress import progress_bar
-from ..writer import AudioSpec
-from .materials import INTERACTIONS, MATERIALS, synthesize_take
+from miccheck_data.dataset import Dataset
+from miccheck_data.progress import progress_bar
+from miccheck_data.writer import AudioSpec
 
-BLOCK = 1024  # samples per capture block, like a USB audio driver's period
+from ..pin_mic import SAMPLE_RATE, STREAM, CaptureBlocks
+from .synth import synthesize_take
+from .tables import INTERACTIONS, MATERIALS
 
 
 def _take(args):
@@ -25,7 +26,7 @@ def _take(args):
 
 
 def write_materials_dataset(out: str | Path, *, seed: int = 0, takes_per_class: int = 40, duration_s: float = 4.0,
-                            sample_rate: int = 48_000, workers: int = 2, progress: bool = True) -> Dataset:
+                            sample_rate: int = SAMPLE_RATE, workers: int = 2, progress: bool = True) -> Dataset:
     """Synthesise ``takes_per_class`` takes of each class (interactions in rotation) into dataset ``out``."""
     jobs = [(seed, m, k, INTERACTIONS[k % len(INTERACTIONS)], sample_rate, duration_s)
             for m in range(len(MATERIALS)) for k in range(takes_per_class)]
@@ -40,11 +41,11 @@ def write_materials_dataset(out: str | Path, *, seed: int = 0, takes_per_class: 
                 task="materials", robot_type="so101_sim", control_rate_hz=50.0,
                 labels={"object": material, "interaction": interaction, "condition": "", "take": str(k)},
                 notes=json.dumps({"simulated": True, "seed": seed, "params": take.params}, default=str),
-                audio={"pin_mic": AudioSpec(take.sample_rate, 1, {"name": "simulated pin mic (materials.py)"})})
+                audio={STREAM: AudioSpec(take.sample_rate, 1, {"name": "simulated pin mic (materials.py)"})})
             with w:
-                pcm = take.pcm
-                for s in range(0, len(pcm), BLOCK):
-                    w.append_audio("pin_mic", pcm[s:s + BLOCK], host_ns + s * 1_000_000_000 // take.sample_rate)
+                blocks = CaptureBlocks(take.sample_rate, host_ns)
+                for t_ns, block in blocks.push(take.pcm) + blocks.flush():
+                    w.append_audio(STREAM, block, t_ns)
                 for a, b in take.contact_intervals:
                     w.add_event(host_ns + a * 1_000_000_000 // take.sample_rate, "contact_on")
                     w.add_event(host_ns + b * 1_000_000_000 // take.sample_rate, "contact_off")
