@@ -494,8 +494,12 @@ class EpisodeWriter:
             os.fsync(self._file.id.get_vfd_handle())
 
     # ----------------------------------------------------------------- closing
-    def close(self, *, success: bool | None = None, notes: str | None = None) -> Path:
-        """Flush, write final attributes, and atomically rename ``.partial`` -> final path."""
+    def close(self, *, success: bool | None = None, notes: str | None = None,
+              labels: dict | None = None) -> Path:
+        """Flush, write final attributes, and atomically rename ``.partial`` -> final path.
+
+        ``labels`` are merged into the episode's labels (known only at the end, e.g. an outcome).
+        """
         if self._failed is not None:
             raise self._failed
         if self._closed:
@@ -504,9 +508,13 @@ class EpisodeWriter:
             self.success = success
         if notes is not None:
             self.notes = notes
+        if labels:
+            self.labels.update({str(k): str(v) for k, v in labels.items()})
         self.flush()
         try:
             a = self._file.attrs
+            if labels:
+                a["labels"] = json.dumps(self.labels, sort_keys=True)
             if self.success is not None:
                 a["success"] = bool(self.success)
             a["notes"] = self.notes

@@ -1,20 +1,29 @@
-"""RecordingSession: the control loop that turns devices (or stand-ins) into MicCheck episodes.
+"""RecordingSession: the control loop that turns devices (or stand-ins, or a simulator) into MicCheck episodes.
 
-One thread runs the control loop at the nominal rate (50 Hz by default): read
-the follower, ask the action source (leader arm, policy, script) for a
-command, write it, queue the robot row. A second thread, :class:`StreamPump`,
-owns the episode writer: it drains the cameras (each at its own rate, already
-JPEG-encoded in their threads) and the microphones (blocks timed by
-:class:`~recorders.audio.AudioClock`), routes everything captured inside the
-episode's time window to the writer, watches for stalled streams, and keeps
-the live meters. So the writer is only ever called from one thread and its
-once-a-second flush never delays a control tick.
+At the nominal rate (50 Hz by default) it reads the follower, asks the action
+source (leader arm, policy, script) for a command, writes it and queues the
+robot row. A :class:`~recorders.pump.StreamPump` owns the episode writer: it
+drains the cameras (each at its own rate) and the microphones (blocks timed by
+:class:`~recorders.audio.AudioClock`) into the episode's time window.
+
+Sans-IO: the episode logic (timing, buffering, key handling, outcomes, fault
+accounting) takes time only from the injected ``clock`` (:mod:`recorders.clock`)
+and never sleeps itself; it calls ``clock.sleep_until``. With the default
+:class:`~recorders.clock.RealClock` the pump runs in its own thread (devices
+deliver on theirs); with a stepped clock (a :class:`~recorders.clock.FakeClock`
+in tests, a simulated rig whose clock advances with its steps) the session
+services the pump inline after every tick: no thread, deterministic, as fast
+as the computer allows.
 
 The session never opens a device: it is handed objects with small
 interfaces (a follower with ``read_joints``/``write_joints``, an action
 source with ``next_action``, cameras with ``latest``/``drain``, audio sources
-with ``read_blocks``), so the same code records real hardware and the
-stand-ins in :mod:`recorders.standins`.
+with ``read_blocks``), so the same code records real hardware, the stand-ins
+in :mod:`recorders.standins` and the simulated rig in :mod:`recorders.sim`.
+Rigs and action sources take part in episodes through optional hooks
+(:class:`~recorders.sources.EpisodeHooks`: ``begin_episode``, ``episode_done``,
+``pop_events``, ``end_episode``): reset a scene, end an episode from code, add
+their own events, store success and extra labels.
 
 Episode controls (when stdin is a terminal; keys are read without blocking):
 ``s``/Enter/Right = stop and save, ``r``/Left = discard and re-record,
@@ -33,13 +42,6 @@ from __future__ import annotations
 
 import collections
 import json
-import math
-import os
-import queue
-import select
-import sys
-import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,8 +51,12 @@ from miccheck_data.errors import DiskFullError, is_disk_full
 from miccheck_data.rates import check_rates
 from miccheck_data.writer import RobotSpec
 
-from .camera import StallDetector
+from .bus_monitor import BusMonitor, bus_errors
+from .clock import Clock, RealClock
+from .errors import BusDeadError, RecorderError
+from .pump import StreamPump
 from .sources import Observation
+from .terminal import KeyReader, StatusLine, fmt_db
 
 __all__ = [
     "BusDeadError", "BusMonitor", "EpisodePlan", "EpisodeResult", "KeyReader", "RecorderError",
@@ -58,14 +64,7 @@ __all__ = [
 ]
 
 NS = 1_000_000_000
-
-
-class RecorderError(RuntimeError):
-    """A recording could not continue."""
-
-
-class BusDeadError(RecorderError):
-    """A servo bus stopped answering."""
+_HOOKS = ("begin_episode", "episode_done", "pop_events", "end_episode")
 
 
 @dataclass
@@ -83,441 +82,13 @@ class EpisodeResult:
     index: int  # position in the plan
     episode_id: str | None
     path: Path | None
-    end_reason: str  # completed, stopped, quit, interrupted, error, discarded, rerecord
+    end_reason: str  # completed, stopped, quit, interrupted, error, discarded, rerecord, or a hook's reason
     saved: bool
     duration_s: float
     error: str | None = None
     summary: dict = field(default_factory=dict)
-
-
-# --------------------------------------------------------------------------- bus accounting
-
-
-def _bus_errors():
-    try:
-        from .so101.bus import BusError
-
-        return (BusError,)
-    except Exception:  # scservo_sdk missing: no Feetech bus can exist either
-        return ()
-
-
-class BusMonitor:
-    """Turn one bus's statistics into fault events, per-episode totals and a dead-bus verdict (pure logic).
-
-    Call :meth:`record` after every operation on the bus with the exception it
-    raised (or None); it returns ``(kind, data)`` events to log.
-    """
-
-    def __init__(self, name: str, bus, *, dead_after_s: float = 1.0):
-        self.name = name
-        self.bus = bus
-        self.dead_after_ns = int(dead_after_s * NS)
-        self._snap = collections.Counter(bus.stats.faults)
-        self._base = self._stats()
-        self.last_ok_ns: int | None = None
-        self.since_ns: int | None = None
-        self.consecutive_failures = 0
-        self.failed_ops = 0
-        self.fault_events = 0
-        self.last_error: str | None = None
-
-    def _stats(self) -> dict:
-        return self.bus.stats.as_dict()
-
-    @property
-    def port(self) -> str:
-        return str(getattr(self.bus, "port", "?"))
-
-    def begin(self, now_ns: int) -> None:
-        """Start per-episode totals."""
-        self._base = self._stats()
-        self._snap = collections.Counter(self.bus.stats.faults)
-        self.failed_ops = 0
-        self.fault_events = 0
-        self.since_ns = now_ns
-        if self.last_ok_ns is None:
-            self.last_ok_ns = now_ns
-
-    def record(self, now_ns: int, exc: BaseException | None) -> list[tuple[str, dict]]:
-        faults = collections.Counter(self.bus.stats.faults)
-        new = faults - self._snap
-        self._snap = faults
-        events = []
-        for kind, n in sorted(new.items()):
-            for _ in range(n):
-                events.append(("fault", {"bus": self.name, "port": self.port, "fault": kind,
-                                         "outcome": "failed" if exc is not None else "retried"}))
-        if exc is None:
-            self.last_ok_ns = now_ns
-            self.consecutive_failures = 0
-        else:
-            self.consecutive_failures += 1
-            self.failed_ops += 1
-            self.last_error = str(exc)
-            data = {"bus": self.name, "port": self.port, "fault": "operation_failed", "outcome": "failed",
-                    "error": str(exc), "error_type": type(exc).__name__}
-            for attr in ("servo_id", "register", "attempts"):
-                if getattr(exc, attr, None) is not None:
-                    data[attr] = getattr(exc, attr)
-            events.append(("fault", data))
-        self.fault_events += len(events)
-        return events
-
-    def is_dead(self, now_ns: int) -> bool:
-        ref = self.last_ok_ns if self.last_ok_ns is not None else self.since_ns
-        return self.consecutive_failures >= 2 and ref is not None and now_ns - ref > self.dead_after_ns
-
-    def totals(self) -> dict:
-        """What happened on this bus since :meth:`begin`."""
-        now, base = self._stats(), self._base
-        out: dict = {}
-        for key, value in now.items():  # whatever counters this bus version keeps
-            if isinstance(value, (int, float)) and not isinstance(value, bool):
-                out[key] = value - base.get(key, 0)
-            elif isinstance(value, dict):
-                d = collections.Counter(value)
-                d.subtract(collections.Counter(base.get(key, {})))
-                out[key] = {k: v for k, v in d.items() if v}
-        out["port"] = self.port
-        out["fault_events"] = self.fault_events
-        return out
-
-
-# --------------------------------------------------------------------------- terminal
-
-
-class KeyReader:
-    """Non-blocking single-key reads from a terminal (termios cbreak + select).
-
-    Disabled (``poll()`` returns nothing) when the stream is not a TTY.
-    Keys come back as names: letters, ``enter``, ``space``, ``esc``, ``left``, ``right``.
-    """
-
-    _SEQ = {"\x1b[C": "right", "\x1b[D": "left", "\x1b[A": "up", "\x1b[B": "down"}
-
-    def __init__(self, stream=None, enabled: bool | None = None):
-        self.stream = stream if stream is not None else sys.stdin
-        try:
-            self.fd = self.stream.fileno()
-            tty = os.isatty(self.fd)
-        except (AttributeError, OSError, ValueError):
-            self.fd, tty = None, False
-        self.enabled = tty if enabled is None else (enabled and tty)
-        self._old = None
-
-    def __enter__(self) -> "KeyReader":
-        if self.enabled:
-            import termios
-            import tty
-
-            self._old = termios.tcgetattr(self.fd)
-            tty.setcbreak(self.fd)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._old is not None:
-            import termios
-
-            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._old)
-            self._old = None
-
-    def poll(self) -> list[str]:
-        if not self.enabled:
-            return []
-        data = b""
-        while select.select([self.fd], [], [], 0)[0]:
-            chunk = os.read(self.fd, 64)
-            if not chunk:
-                break
-            data += chunk
-        return self.parse(data.decode("utf-8", "replace"))
-
-    @classmethod
-    def parse(cls, text: str) -> list[str]:
-        keys, i = [], 0
-        while i < len(text):
-            if text[i] == "\x1b":
-                seq = text[i:i + 3]
-                if seq in cls._SEQ:
-                    keys.append(cls._SEQ[seq])
-                    i += 3
-                    continue
-                keys.append("esc")
-            elif text[i] in "\r\n":
-                keys.append("enter")
-            elif text[i] == " ":
-                keys.append("space")
-            else:
-                keys.append(text[i].lower())
-            i += 1
-        return keys
-
-
-class StatusLine:
-    """One live status line on a terminal (rewritten in place), or plain lines every ``interval_s``."""
-
-    def __init__(self, stream=None, *, interval_s: float | None = None, enabled: bool = True):
-        self.stream = stream if stream is not None else sys.stderr
-        try:
-            self.tty = self.stream.isatty()
-        except (AttributeError, ValueError):
-            self.tty = False
-        self.interval_s = interval_s if interval_s is not None else (0.2 if self.tty else 1.0)
-        self.enabled = enabled
-        self._last = 0.0
-        self._shown = False
-
-    def update(self, text: str, *, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if not force and now - self._last < self.interval_s:
-            return
-        self._last = now
-        if self.tty:
-            self.stream.write("\r" + text + "\x1b[K")
-            self._shown = True
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
-
-    def message(self, text: str) -> None:
-        """A line that stays (ends the live line first)."""
-        if not self.enabled:
-            return
-        if self.tty and self._shown:
-            self.stream.write("\r\x1b[K")
-            self._shown = False
-        self.stream.write(text + "\n")
-        self.stream.flush()
-
-
-def _fmt_db(x: float) -> str:
-    return " -inf" if not math.isfinite(x) else f"{x:5.1f}"
-
-
-# --------------------------------------------------------------------------- stream pump
-
-
-class StreamPump(threading.Thread):
-    """Drains cameras and microphones, feeds the current episode's writer (the only thread that does).
-
-    Between episodes it keeps draining (so nothing piles up) and keeps the
-    meters and stall detectors running. ``attach(writer, start_ns)`` starts
-    routing, ``detach(stop_ns)`` waits until every microphone has finalized
-    blocks past ``stop_ns`` (bounded), writes the rest and stops routing.
-    """
-
-    def __init__(self, cameras: dict, audio: dict, *, period_s: float = 0.01, stall_s: float = 0.5):
-        super().__init__(name="stream-pump", daemon=True)
-        self.cameras = dict(cameras)
-        self.audio = dict(audio)
-        self.period_s = period_s
-        self._lock = threading.Lock()
-        self._robot_q: queue.SimpleQueue = queue.SimpleQueue()
-        self._event_q: queue.SimpleQueue = queue.SimpleQueue()
-        self._writer = None
-        self._start_ns = 0
-        self._stop_ns: int | None = None
-        self._detach_deadline = 0
-        self._detached = threading.Event()
-        self._halt = threading.Event()
-        self.error: BaseException | None = None
-        self.cam_stall = {n: StallDetector(max(int(stall_s * NS), 5 * c.period_ns)) for n, c in self.cameras.items()}
-        self.mic_stall = {n: StallDetector(int(stall_s * NS)) for n in self.audio}
-        self._cam_error_reported: set = set()
-        self._ep: dict = {}
-        self.totals = {"audio_gaps": 0, "audio_overflows": 0}
-
-    # -- control-thread API
-    def put_robot(self, t_ns: int, state, action) -> None:
-        self._robot_q.put((t_ns, state, action))
-
-    def put_event(self, t_ns: int, kind: str, **data) -> None:
-        self._event_q.put((t_ns, kind, data))
-
-    def attach(self, writer, start_ns: int) -> None:
-        with self._lock:
-            self._writer = writer
-            self._start_ns = int(start_ns)
-            self._stop_ns = None
-            self._detached.clear()
-            self._ep = {
-                "cameras": {n: {"frames": 0, "dropped_at_start": c.dropped, "stalls": 0, "stalled_s": 0.0}
-                            for n, c in self.cameras.items()},
-                "audio": {n: {"blocks": 0, "samples": 0, "gap_blocks": 0, "overflow_blocks": 0, "stalls": 0,
-                              "first_ns": None, "last_ns": None} for n in self.audio},
-            }
-        for n, det in self.cam_stall.items():
-            if det.stalled:
-                self.put_event(start_ns, "camera_stall", camera=n, since_ns=det.stalled_since_ns,
-                               note="camera was not delivering when the episode started")
-        for n, det in self.mic_stall.items():
-            if det.stalled:
-                self.put_event(start_ns, "audio_stall", mic=n, since_ns=det.stalled_since_ns)
-
-    def detach(self, stop_ns: int, *, timeout_s: float = 1.5) -> dict:
-        """Finish the episode's streams up to ``stop_ns``; returns per-stream episode statistics."""
-        with self._lock:
-            self._stop_ns = int(stop_ns)
-            self._detach_deadline = time.monotonic_ns() + int(timeout_s * NS)
-        if not self._detached.wait(timeout_s + 2.0):
-            # The pump thread is wedged (or died): take the writer back anyway.
-            with self._lock:
-                self._writer = None
-            if self.error is None:
-                self.error = RecorderError("stream pump did not finish the episode in time")
-        return self._episode_stats()
-
-    def stop(self) -> None:
-        self._halt.set()
-        self.join(timeout=3.0)
-
-    def level_dbfs(self) -> dict[str, float]:
-        return {n: s.level_dbfs for n, s in self.audio.items()}
-
-    def audio_window(self, name: str | None, seconds: float) -> np.ndarray:
-        """Newest samples of a microphone (the first when ``name`` is None), for observations."""
-        if not self.audio:
-            return np.zeros((0, 1), dtype=np.int16)
-        src = self.audio[name] if name is not None else next(iter(self.audio.values()))
-        return src.latest_samples(seconds)
-
-    def episode_dropped_frames(self) -> int:
-        ep = self._ep.get("cameras", {})
-        return sum(max(0, c.dropped - ep[n]["dropped_at_start"]) for n, c in self.cameras.items() if n in ep)
-
-    def episode_audio_gaps(self) -> int:
-        return sum(a["gap_blocks"] + a["overflow_blocks"] for a in self._ep.get("audio", {}).values())
-
-    # -- the thread
-    def run(self) -> None:
-        while not self._halt.is_set():
-            t0 = time.monotonic()
-            try:
-                self._cycle()
-            except Exception as exc:  # never die silently: the control loop checks .error
-                self.error = exc
-                with self._lock:
-                    self._writer = None
-                self._detached.set()
-            dt = time.monotonic() - t0
-            self._halt.wait(max(0.0, self.period_s - dt))
-        try:
-            self._cycle()
-        except Exception as exc:
-            self.error = self.error or exc
-
-    def _in_window(self, t: int) -> bool:
-        return t >= self._start_ns and (self._stop_ns is None or t < self._stop_ns)
-
-    def _cycle(self) -> None:
-        with self._lock:
-            writer, stop_ns, deadline, ep = self._writer, self._stop_ns, self._detach_deadline, self._ep
-        now = time.monotonic_ns()
-        # Robot rows and events (queued by the control loop).
-        while True:
-            try:
-                t, state, action = self._robot_q.get_nowait()
-            except queue.Empty:
-                break
-            if writer is not None:
-                writer.append_robot(t, state, action)
-        # Cameras.
-        for n, cam in self.cameras.items():
-            frames = cam.drain()
-            if writer is not None:
-                for fr in frames:
-                    if self._in_window(fr.time_ns):
-                        if fr.jpeg is not None:
-                            writer.append_frame(n, None, fr.time_ns, jpeg=fr.jpeg)
-                        else:
-                            writer.append_frame(n, fr.rgb, fr.time_ns)
-                        ep["cameras"][n]["frames"] += 1
-            change = self.cam_stall[n].update(now, cam.last_frame_ns)
-            if change == "stalled":
-                self.put_event(now, "camera_stall", camera=n, last_frame_ns=cam.last_frame_ns,
-                               frames_so_far=cam.delivered, timeout_s=self.cam_stall[n].timeout_ns / NS)
-                if writer is not None:
-                    ep["cameras"][n]["stalls"] += 1
-            elif change == "resumed":
-                stalled_s = (cam.last_frame_ns - (self.cam_stall[n].stalled_since_ns or cam.last_frame_ns)) / NS
-                self.put_event(now, "camera_resume", camera=n, stalled_s=round(stalled_s, 3))
-                if writer is not None:
-                    ep["cameras"][n]["stalled_s"] += stalled_s
-            if cam.error and n not in self._cam_error_reported:
-                self._cam_error_reported.add(n)
-                self.put_event(now, "camera_error", camera=n, error=cam.error)
-        # Microphones.
-        mics_done = True
-        for n, src in self.audio.items():
-            blocks = src.read_blocks(now)
-            for b in blocks:
-                if b.flags:
-                    self.totals["audio_gaps" if b.flags & 2 else "audio_overflows"] += 1
-                if writer is not None and self._in_window(b.host_time_ns):
-                    writer.append_audio(n, b.pcm, b.host_time_ns, b.flags)
-                    a = ep["audio"][n]
-                    a["blocks"] += 1
-                    a["samples"] += b.n_samples
-                    a["gap_blocks"] += bool(b.flags & 2)
-                    a["overflow_blocks"] += bool(b.flags & 1)
-                    a["first_ns"] = a["first_ns"] if a["first_ns"] is not None else b.host_time_ns
-                    a["last_ns"] = b.host_time_ns
-                    if b.flags:
-                        self.put_event(b.host_time_ns, "audio_gap", mic=n, flags=int(b.flags),
-                                       overflow=bool(b.flags & 1), gap=bool(b.flags & 2))
-            change = self.mic_stall[n].update(now, src.last_arrival_ns)
-            if change == "stalled":
-                self.put_event(now, "audio_stall", mic=n, last_callback_ns=src.last_arrival_ns,
-                               timeout_s=self.mic_stall[n].timeout_ns / NS)
-                if writer is not None:
-                    ep["audio"][n]["stalls"] += 1
-            elif change == "resumed":
-                self.put_event(now, "audio_resume", mic=n)
-            fin = src.finalized_until_ns
-            if stop_ns is not None and (fin is None or fin < stop_ns) and not self.mic_stall[n].stalled:
-                mics_done = False
-        while True:
-            try:
-                t, kind, data = self._event_q.get_nowait()
-            except queue.Empty:
-                break
-            if writer is not None:
-                writer.add_event(t, kind, **data)
-        if writer is not None and stop_ns is not None and (mics_done or now >= deadline):
-            if not mics_done:
-                self.put_event(stop_ns, "note", text="audio not finalized up to the episode end in time")
-            with self._lock:
-                self._writer = None
-            self._detached.set()
-
-    def _episode_stats(self) -> dict:
-        ep = self._ep
-        out = {"cameras": {}, "audio": {}}
-        for n, cam in self.cameras.items():
-            c = dict(ep["cameras"][n])
-            c["dropped"] = max(0, cam.dropped - c.pop("dropped_at_start"))
-            c["stalled_s"] = round(c["stalled_s"], 3)
-            c["stalled_at_end"] = self.cam_stall[n].stalled
-            c["fps_nominal"] = cam.fps
-            if cam.error:
-                c["error"] = cam.error
-            out["cameras"][n] = c
-        for n, src in self.audio.items():
-            a = dict(ep["audio"][n])
-            first, last = a.pop("first_ns"), a.pop("last_ns")
-            span = (last - first) / NS if first is not None and last is not None and last > first else 0.0
-            a["span_s"] = round(span, 3)
-            a["sample_rate"] = src.sample_rate
-            a["latency_compensation_s"] = src.latency_ns / NS
-            a["stalled_at_end"] = self.mic_stall[n].stalled
-            out["audio"][n] = a
-        return out
-
-
-# --------------------------------------------------------------------------- the session
+    success: bool | None = None
+    labels: dict = field(default_factory=dict)  # as stored (plan labels + those a hook added at the end)
 
 
 class RecordingSession:
@@ -527,7 +98,9 @@ class RecordingSession:
     ``follower``: ``read_joints() -> float32 (J,)``, ``write_joints(goal) -> sent``, ``joint_names``,
     ``bus``. ``action_source``: ``next_action(observation)`` (a ``.bus`` is monitored too).
     ``cameras``/``audio``: name -> source (see :mod:`recorders.camera`, :mod:`recorders.audio`);
-    the session starts and stops them.
+    the session starts and stops them. ``clock``: see the module docstring (default real time).
+    ``hooks``: objects with optional :class:`~recorders.sources.EpisodeHooks` methods (a simulated
+    rig); the action source's hook methods are called too, after these.
 
     Example::
 
@@ -540,7 +113,8 @@ class RecordingSession:
                  audio: dict | None = None, rate_hz: float = 50.0, task: str = "", robot_type: str = "so101",
                  interactive: bool | None = None, status_stream=None, status: bool = True,
                  bus_dead_s: float = 1.0, stall_s: float = 0.5, state_units: str = "deg",
-                 flush_interval_s: float = 1.0, key_reader: KeyReader | None = None):
+                 flush_interval_s: float = 1.0, key_reader: KeyReader | None = None,
+                 clock: Clock | None = None, hooks=()):
         if rate_hz <= 0:
             raise ValueError("rate_hz must be positive")
         self.dataset = dataset
@@ -553,6 +127,8 @@ class RecordingSession:
         self.robot_type = robot_type
         self.state_units = state_units
         self.flush_interval_s = flush_interval_s
+        self.clock = clock if clock is not None else RealClock()
+        self.hooks = list(hooks)
         self.keys = key_reader or KeyReader(enabled=interactive)
         self.interactive = self.keys.enabled
         self.status = StatusLine(status_stream, enabled=status)
@@ -561,8 +137,8 @@ class RecordingSession:
             bus = getattr(obj, "bus", None)
             if bus is not None and hasattr(bus, "stats"):
                 self.monitors[name] = BusMonitor(name, bus, dead_after_s=bus_dead_s)
-        self.pump = StreamPump(self.cameras, self.audio, stall_s=stall_s)
-        self._bus_errors = _bus_errors()
+        self.pump = StreamPump(self.cameras, self.audio, clock=self.clock, stall_s=stall_s)
+        self._bus_errors = bus_errors()
         self._started = False
         self._recording = False
         self._ctl: dict = {"success": None}
@@ -606,6 +182,24 @@ class RecordingSession:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    # -- hooks
+    def _call_hooks(self, name: str, *args) -> list:
+        out = []
+        for obj in [*self.hooks, self.action_source]:
+            fn = getattr(obj, name, None) if obj is not None else None
+            if callable(fn):
+                out.append(fn(*args))
+        return out
+
+    def _hook_end_reason(self) -> str | None:
+        return next((r for r in self._call_hooks("episode_done") if r), None)
+
+    def _hook_events(self) -> None:
+        for events in self._call_hooks("pop_events"):
+            for t_ns, kind, data in events or ():
+                if self._recording:
+                    self.pump.put_event(int(t_ns), kind, **data)
+
     # -- recording
     def record(self, plans: list[EpisodePlan], *, reset_seconds: float = 5.0) -> list[EpisodeResult]:
         """Record the planned episodes with a reset pause between them; returns one result per attempt.
@@ -636,10 +230,10 @@ class RecordingSession:
     def _reset_pause(self, seconds: float, next_index: int, total: int) -> str | None:
         self.status.message(f"reset: {seconds:g} s before episode {next_index + 1}/{total}"
                             + (" (Enter to start now, q to quit)" if self.interactive else ""))
-        end = time.monotonic_ns() + int(seconds * NS)
+        now = self.clock.now_ns()
         for m in self.monitors.values():
-            m.begin(time.monotonic_ns())
-        outcome = self._loop(end_ns=end, writer=None, label=f"reset before {next_index + 1}/{total}")
+            m.begin(now)
+        outcome = self._loop(end_ns=now + int(seconds * NS), writer=None, label=f"reset before {next_index + 1}/{total}")
         return "quit" if outcome == "quit" else None
 
     def _robot_spec(self) -> RobotSpec | None:
@@ -652,6 +246,7 @@ class RecordingSession:
         self.start()
         if self.pump.error is not None:
             raise RecorderError(f"stream pump failed: {self.pump.error}")
+        self._call_hooks("begin_episode", plan, index)
         labels = {k: str(v) for k, v in plan.labels.items()}
         writer = self.dataset.new_episode(
             task=plan.task if plan.task is not None else self.task, robot_type=self.robot_type,
@@ -660,9 +255,10 @@ class RecordingSession:
             cameras={n: c.spec for n, c in self.cameras.items()},
             robot=self._robot_spec(), flush_interval_s=self.flush_interval_s,
         )
-        start_ns = time.monotonic_ns()
+        start_ns = self.clock.now_ns()
         for m in self.monitors.values():
             m.begin(start_ns)
+        self._last_sent = None
         self.pump.attach(writer, start_ns)
         label_text = ",".join(f"{k}={v}" for k, v in labels.items() if v) or "-"
         self.status.message(f"episode {index + 1}/{total} ({writer.episode_id}, {label_text}): "
@@ -679,15 +275,29 @@ class RecordingSession:
             outcome, interrupted = "interrupted", exc
         except Exception as exc:  # a policy, a writer error...: save what we have, say why
             outcome, error = "error", exc
-        stop_ns = time.monotonic_ns()
+        self._hook_events()  # what a hook saw during the last step
+        self._recording = False
+        stop_ns = self.clock.now_ns()
         if self.pump.error is not None and error is None:
             outcome, error = "error", RecorderError(f"writing the episode failed: {self.pump.error}")
+        success, extra = self._ctl["success"], {}
+        try:
+            for end in self._call_hooks("end_episode", outcome):
+                if end:
+                    if success is None and end.get("success") is not None:
+                        success = bool(end["success"])
+                    extra.update({k: str(v) for k, v in (end.get("labels") or {}).items()})
+        except Exception as exc:
+            if error is None:
+                outcome, error = "error", exc
         discard = outcome in ("discarded", "rerecord")
         self.pump.put_event(stop_ns, "episode_end", reason=outcome, error=None if error is None else str(error))
         streams = self.pump.detach(stop_ns)
         summary = self._summary(outcome, error, start_ns, stop_ns, streams, plan)
         degraded = self._degraded(summary, streams)
         summary["degraded"] = [d.to_json() for d in degraded]
+        if extra:
+            summary["labels_added"] = extra
         path = None
         saved = False
         try:
@@ -695,7 +305,8 @@ class RecordingSession:
                 writer.discard()
             else:
                 writer.add_event(stop_ns, "episode_summary", **summary)
-                path = writer.close(success=self._ctl["success"], notes=json.dumps(summary, sort_keys=True, default=str))
+                path = writer.close(success=success, notes=json.dumps(summary, sort_keys=True, default=str),
+                                    labels=extra or None)
                 saved = True
         except Exception as exc:
             self._save_failed(writer, exc)
@@ -705,13 +316,15 @@ class RecordingSession:
                f"{summary['control']['achieved_hz']:.1f} Hz, {summary['faults_total']} faults, "
                f"{sum(c['dropped'] for c in streams['cameras'].values())} dropped frames, "
                f"{sum(a['gap_blocks'] + a['overflow_blocks'] for a in streams['audio'].values())} audio gaps")
+        if extra:
+            msg += ", " + ",".join(f"{k}={v}" for k, v in extra.items())
         self.status.message(msg)
         for d in degraded if saved else ():
             self.status.message(f"warning: episode {writer.episode_id} is degraded: {d}")
         if error is not None:
             self.status.message(f"error: {error}")
         result = EpisodeResult(index, writer.episode_id, path, outcome, saved, dur,
-                               None if error is None else str(error), summary)
+                               None if error is None else str(error), summary, success, {**labels, **extra})
         if interrupted is not None:
             self.results.append(result)
             raise interrupted
@@ -786,7 +399,7 @@ class RecordingSession:
         except self._bus_errors as e:
             value, exc = None, e
         if mon is not None:
-            now = time.monotonic_ns()
+            now = self.clock.now_ns()
             for kind, data in mon.record(now, exc):
                 if self._recording:
                     self.pump.put_event(now, kind, **data)
@@ -797,32 +410,44 @@ class RecordingSession:
         return value, exc
 
     def _loop(self, *, end_ns: int, writer, label: str, start_ns: int | None = None) -> str:
-        """Run control ticks until ``end_ns`` or a key; records when ``writer`` is set. Returns the outcome."""
+        """Run control ticks until ``end_ns``, a key or a hook's end; records when ``writer`` is set.
+
+        Tick ``k`` is due at ``t_start + k / rate``; late ticks that missed whole periods are skipped
+        and counted as ``overruns``. Returns the outcome (an end reason).
+        """
+        clock = self.clock
         self._recording = writer is not None
         period = int(NS / self.rate_hz)
-        t_start = start_ns if start_ns is not None else time.monotonic_ns()
+        t_start = start_ns if start_ns is not None else clock.now_ns()
         c = self._ctl if writer is not None else {}
         c.update(ticks=0, rows=0, missed=0, overruns=0, max_tick_ns=0)
         rate_window: collections.deque = collections.deque(maxlen=int(self.rate_hz) + 1)
         k = 0
         while True:
             deadline = t_start + k * period
-            now = time.monotonic_ns()
+            now = clock.now_ns()
             if now >= end_ns:
                 return "completed"
             if now < deadline:
-                time.sleep((deadline - now) / NS)
+                clock.sleep_until(min(deadline, end_ns))
                 continue
+            if writer is not None:
+                reason = self._hook_end_reason()
+                if reason:
+                    return reason
             if now - deadline >= period:
                 skipped = (now - deadline) // period
                 c["overruns"] += int(skipped)
                 k += int(skipped)
             k += 1
-            tick0 = time.monotonic_ns()
+            tick0 = clock.now_ns()
             self._tick(c, t_start)
-            tick_ns = time.monotonic_ns() - tick0
+            tick_ns = clock.now_ns() - tick0
             c["max_tick_ns"] = max(c["max_tick_ns"], tick_ns)
             rate_window.append(tick0)
+            self._hook_events()
+            if clock.stepped:
+                self.pump.service(clock.now_ns())
             if self.pump.error is not None and writer is not None:
                 raise RecorderError(f"writing the episode failed: {self.pump.error}")
             outcome = self._keys(writer is not None)
@@ -833,11 +458,11 @@ class RecordingSession:
     def _tick(self, c: dict, t_start: int) -> None:
         c["ticks"] += 1
         state = None
-        t_state = time.monotonic_ns()
+        t_state = self.clock.now_ns()
         if self.follower is not None:
-            t0 = time.monotonic_ns()
+            t0 = t_state
             state, exc = self._bus_op("follower", self.follower.read_joints)
-            t_state = (t0 + time.monotonic_ns()) // 2
+            t_state = (t0 + self.clock.now_ns()) // 2
         frames = {}
         for n, cam in self.cameras.items():
             f = cam.latest()
@@ -856,7 +481,7 @@ class RecordingSession:
                 sent, _ = self._bus_op("follower", self.follower.write_joints, action)
             except ValueError as exc:  # wrong shape or NaN from a policy: do not move, say so
                 if self._recording:
-                    self.pump.put_event(time.monotonic_ns(), "bad_action", error=str(exc))
+                    self.pump.put_event(self.clock.now_ns(), "bad_action", error=str(exc))
         if sent is not None:
             self._last_sent = np.asarray(sent, dtype=np.float32)
         if state is None:
@@ -888,11 +513,11 @@ class RecordingSession:
         return None
 
     def _show_status(self, label: str, t_start: int, end_ns: int, window, c: dict) -> None:
-        now = time.monotonic_ns()
+        now = self.clock.now_ns()
         elapsed = (now - t_start) / NS
         total = (end_ns - t_start) / NS
         rate = (len(window) - 1) / ((window[-1] - window[0]) / NS) if len(window) > 1 and window[-1] > window[0] else 0.0
-        levels = " ".join(f"{n} {_fmt_db(v)} dBFS" for n, v in self.pump.level_dbfs().items()) or "no mic"
+        levels = " ".join(f"{n} {fmt_db(v)} dBFS" for n, v in self.pump.level_dbfs().items()) or "no mic"
         bus_err = sum(m.failed_ops for m in self.monitors.values())
         faults = sum(m.fault_events for m in self.monitors.values())
         dropped = self.pump.episode_dropped_frames() if self._recording else 0

@@ -6,6 +6,12 @@ nothing this cycle"). A human on a leader arm is one (:class:`LeaderArmSource`);
 a policy rollout will be another, plugged in without ``recorders`` importing
 any model code. Sources that talk to a servo bus expose it as ``.bus`` so the
 session can account for its faults.
+
+Episode hooks (:class:`EpisodeHooks`): an action source, or any object passed to
+``RecordingSession(hooks=[...])`` (a simulated rig), may take part in each
+episode through four optional methods; each is looked up by name, and a missing
+one means "nothing to do". Hooks are called in the order ``hooks`` then the
+action source.
 """
 from __future__ import annotations
 
@@ -16,7 +22,7 @@ import numpy as np
 
 from .camera import Frame
 
-__all__ = ["ActionSource", "HoldPosition", "LeaderArmSource", "Observation", "ScriptedActions"]
+__all__ = ["ActionSource", "EpisodeHooks", "HoldPosition", "LeaderArmSource", "Observation", "ScriptedActions"]
 
 
 @dataclass
@@ -44,6 +50,22 @@ class Observation:
 class ActionSource(Protocol):
     def next_action(self, observation: Observation) -> np.ndarray | None:
         """The joint command for this tick, or None to send nothing."""
+
+
+class EpisodeHooks(Protocol):
+    """Optional per-episode methods the session calls (all optional, see the module docstring).
+
+    * ``begin_episode(plan, index)``: before the episode's writer opens and its start time is
+      read (a rig resets its world to the scene ``plan.labels`` names; a source resets itself).
+    * ``episode_done() -> str | None``: checked before every control tick; a string ends the
+      episode now, saved, with that ``end_reason`` (e.g. ``"outcome"`` when a simulated cap
+      lands, ``"done"`` when a script is finished).
+    * ``pop_events() -> list[(time_ns, kind, data)]``: after every tick; logged as episode events.
+    * ``end_episode(end_reason) -> dict | None``: after the last tick, before saving:
+      ``{"success": bool | None, "labels": {key: value}}``; ``success`` (when not None) is
+      stored as the episode's success attribute unless a key marked it, ``labels`` are merged
+      into the episode's labels (e.g. ``outcome``).
+    """
 
 
 class LeaderArmSource:
