@@ -275,8 +275,6 @@ class RecordingSession:
             outcome, interrupted = "interrupted", exc
         except Exception as exc:  # a policy, a writer error...: save what we have, say why
             outcome, error = "error", exc
-        self._hook_events()  # what a hook saw during the last step
-        self._recording = False
         stop_ns = self.clock.now_ns()
         if self.pump.error is not None and error is None:
             outcome, error = "error", RecorderError(f"writing the episode failed: {self.pump.error}")
@@ -287,9 +285,11 @@ class RecordingSession:
                     if success is None and end.get("success") is not None:
                         success = bool(end["success"])
                     extra.update({k: str(v) for k, v in (end.get("labels") or {}).items()})
+            self._hook_events()  # what hooks saw during the last step, and at the end
         except Exception as exc:
             if error is None:
                 outcome, error = "error", exc
+        self._recording = False
         discard = outcome in ("discarded", "rerecord")
         self.pump.put_event(stop_ns, "episode_end", reason=outcome, error=None if error is None else str(error))
         streams = self.pump.detach(stop_ns)

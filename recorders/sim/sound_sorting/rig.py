@@ -1,0 +1,376 @@
+"""The simulated sound-sorting rig: the simulator behind the follower, camera and microphone interfaces.
+
+:class:`SoundSortingRig` wraps :class:`SoundSortingSim` so that
+:class:`~recorders.session.RecordingSession` drives it unchanged, as it drives
+the SO-101 hardware rig or the stand-ins:
+
+* ``rig.follower``: ``read_joints()`` the simulated joints (deg, gripper %),
+  ``write_joints(goal)`` sets the joint targets of the next steps;
+* ``rig.cameras[camera]``: frames at the camera's own rate (30 fps), each rendered
+  at its own time (joints interpolated between control steps);
+* ``rig.audio[mic]``: the pin mic in the driver's fixed blocks (1024 samples at
+  48 kHz), each timed by ``sim.sample_time_ns`` of its first sample;
+  ``latest_samples(s)`` is the newest ``s`` seconds up to the current step, oldest
+  first, zero-padded at the episode start (what a listening policy sees);
+* ``rig.clock``: a stepped clock whose time is the simulation's; ``sleep_until(t)``
+  steps the simulation (with the follower's last targets) until ``t``, so an
+  episode runs as fast as the computer allows;
+* episode hooks (:class:`~recorders.sources.EpisodeHooks`): ``begin_episode`` builds
+  the scene the plan's labels name (``condition``, ``scene``: seed ``(seed, scene)``,
+  as ``evaluate_policy`` and ``write_demonstrations`` do); ``episode_done`` ends the
+  episode once the cap rests in a bin or fell (``stop_on_outcome``); ``pop_events``
+  passes on the simulator's events (grasp, release, cap_landed, rattle_impact);
+  ``end_episode`` stores ``success`` and the labels ``outcome`` (left, right or
+  none) and ``grasped``.
+
+Entry points:
+
+* :func:`run_sound_sorting` ``(dataset, action_source, *, episodes_per_condition,
+  seed, conditions, max_seconds, status)`` -> ``list[EpisodeResult]``: closed-loop
+  rollouts of any action source (a policy), scene i of each condition from seed
+  ``(seed, i)``, one action per control step, stopping on the outcome; every rollout
+  is an episode labelled ``condition``, ``scene``, ``scene_seed``, ``outcome``,
+  ``grasped``, with ``success`` set (``miccheck rollout RUN --sim sound-sorting``).
+* :func:`record_demonstrations` ``(dataset, *, episodes, seed)``: the scripted expert
+  (:class:`ExpertSource`, an action source like the leader arm) recorded through the
+  session; episode i has a screw when i is even and scene ``(seed, i)``; the same
+  streams, labels and robot type as ``write_demonstrations`` (``miccheck record OUT
+  --sim sound-sorting``).
+"""
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+
+from miccheck_data.sim.sound_sorting import JOINT_NAMES, LABELS_BASE, ScriptedExpert, SoundSortingSim
+from miccheck_data.writer import AudioSpec, CameraSpec
+
+from ...audio import TimedBlock, dbfs
+from ...camera import Frame
+from ...session import EpisodePlan, EpisodeResult, RecordingSession
+
+__all__ = ["ExpertSource", "SoundSortingRig", "record_demonstrations", "run_sound_sorting", "rollout_plans"]
+
+NS = 1_000_000_000
+CONDITIONS = ("has_screw", "no_screw")
+NOTES = "simulated; gripper joint in percent (0 closed, 100 open)"
+
+
+class SimClock:
+    """The simulation's time; ``sleep_until`` steps the simulation there."""
+
+    stepped = True
+
+    def __init__(self, rig: "SoundSortingRig"):
+        self.rig = rig
+
+    def now_ns(self) -> int:
+        return self.rig.now_ns()
+
+    def sleep_until(self, t_ns: int) -> None:
+        self.rig.advance_to(t_ns)
+
+
+class SimFollower:
+    """The simulated arm as a follower: joints in deg (gripper %), :data:`JOINT_NAMES` order; no bus."""
+
+    joint_names = JOINT_NAMES
+    bus = None
+
+    def __init__(self, rig: "SoundSortingRig"):
+        self.rig = rig
+        self.target: np.ndarray | None = None
+
+    def read_joints(self) -> np.ndarray:
+        return self.rig.sim.q.astype(np.float32)
+
+    def write_joints(self, goal) -> np.ndarray:
+        g = np.asarray(goal, dtype=np.float64).reshape(-1)
+        if g.shape != (len(JOINT_NAMES),) or not np.all(np.isfinite(g)):
+            raise ValueError(f"goal must be {len(JOINT_NAMES)} finite joint targets, got {goal!r}")
+        self.target = g
+        return g.astype(np.float32)
+
+
+class SimCamera:
+    """Frames the rig renders at the camera's own times (``publish``); the camera interface of the session."""
+
+    def __init__(self, name: str, width: int, height: int, fps: float):
+        self.name, self.width, self.height, self.fps = name, int(width), int(height), float(fps)
+        self.delivered = self.dropped = 0
+        self.last_frame_ns: int | None = None
+        self.error: str | None = None
+        self._latest: Frame | None = None
+        self._queue: list[Frame] = []
+
+    @property
+    def period_ns(self) -> int:
+        return int(NS / self.fps)
+
+    @property
+    def spec(self) -> CameraSpec:
+        return CameraSpec(width=self.width, height=self.height, fps=self.fps, device=self.device_info())
+
+    def device_info(self) -> dict:
+        return {"source": "SoundSortingSim"}
+
+    def publish(self, rgb: np.ndarray, time_ns: int) -> None:
+        self._latest = Frame(self.delivered, int(time_ns), rgb, None)
+        self._queue.append(self._latest)
+        self.delivered += 1
+        self.last_frame_ns = int(time_ns)
+
+    def latest(self) -> Frame | None:
+        return self._latest
+
+    def drain(self) -> list[Frame]:
+        out, self._queue = self._queue, []
+        return out
+
+    def start(self) -> "SimCamera":
+        return self
+
+    def stop(self) -> None:
+        pass
+
+
+class SimMicrophone:
+    """The simulated pin mic: samples pushed per step, delivered in fixed blocks with exact host times."""
+
+    latency_ns = 0
+
+    def __init__(self, name: str, sample_rate: int, blocksize: int, history_s: float = 2.0):
+        self.name, self.sample_rate, self.blocksize, self.channels = name, int(sample_rate), int(blocksize), 1
+        self.history_n = int(round(history_s * sample_rate))
+        self.level_dbfs = -np.inf
+        self.last_arrival_ns: int | None = None
+        self.finalized_until_ns: int | None = None
+        self._ready: list[TimedBlock] = []
+        self.reset(None, None)
+
+    @property
+    def spec(self) -> AudioSpec:
+        return AudioSpec(self.sample_rate, 1, self.device_info())
+
+    def device_info(self) -> dict:
+        return {"source": "SoundSortingSim", "blocksize": self.blocksize}
+
+    def reset(self, sim, now_ns: int | None) -> None:
+        """A new episode: no pending samples, silence in the history (the stream restarts at sample 0)."""
+        self.sim = sim
+        self._pending = np.zeros((0, 1), np.int16)
+        self._first = 0  # episode sample index of the first pending sample
+        self._history = np.zeros((self.history_n, 1), np.int16)
+        if now_ns is not None:
+            self.last_arrival_ns = now_ns  # the stream (re)starts now: not a stall
+
+    def push(self, pcm: np.ndarray, now_ns: int) -> None:
+        """The samples of one step (int16 (n, 1)); whole blocks become ready."""
+        m = min(len(pcm), self.history_n)
+        if m:
+            self._history = np.concatenate([self._history[m:], pcm[-m:]])
+        self._pending = np.concatenate([self._pending, pcm])
+        b = self.blocksize
+        while len(self._pending) >= b:
+            block, self._pending = self._pending[:b], self._pending[b:]
+            t = self.sim.sample_time_ns(self._first)
+            self._ready.append(TimedBlock(block, t, self._first, 0, now_ns))
+            self._first += b
+            self.finalized_until_ns = self.sim.sample_time_ns(self._first)
+            self.last_arrival_ns = now_ns
+            self.level_dbfs = dbfs(block)
+
+    def read_blocks(self, now_ns: int | None = None) -> list[TimedBlock]:
+        out, self._ready = self._ready, []
+        return out
+
+    def latest_samples(self, seconds: float) -> np.ndarray:
+        """The newest ``seconds`` (int16 (n, 1), n = round(seconds * rate)), oldest first, zeros before the start."""
+        n = int(round(seconds * self.sample_rate))
+        if n <= self.history_n:
+            return self._history[self.history_n - n:].copy()
+        return np.concatenate([np.zeros((n - self.history_n, 1), np.int16), self._history])
+
+    def start(self) -> "SimMicrophone":
+        return self
+
+    def stop(self) -> None:
+        pass
+
+
+class SoundSortingRig:
+    """Follower, camera, microphone, clock and episode hooks over :class:`SoundSortingSim` (module docstring).
+
+    ``seed``: scene ``i`` is ``SoundSortingSim((seed, i), ...)``. ``stop_on_outcome``: end an episode as
+    soon as the cap rests in a bin or fell (rollouts); off, an episode ends when the action source is done
+    or at the plan's length (expert demonstrations, which go on to retract the arm).
+    """
+
+    def __init__(self, *, seed: int = 0, image_size: tuple[int, int] = (96, 128), camera_fps: float = 30.0,
+                 control_rate_hz: float = 50.0, audio_rate: int = 48000, audio_block: int = 1024,
+                 camera: str = "front", mic: str = "pin_mic", stop_on_outcome: bool = True,
+                 log_impacts: bool = True):
+        self.seed = int(seed)
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.camera_fps, self.control_rate_hz, self.audio_rate = float(camera_fps), float(control_rate_hz), int(audio_rate)
+        self.stop_on_outcome, self.log_impacts = stop_on_outcome, log_impacts
+        self.camera_name, self.mic_name = camera, mic
+        self.sim: SoundSortingSim | None = None
+        self.scene: int | None = None
+        self.condition: str | None = None
+        self.clock = SimClock(self)
+        self.follower = SimFollower(self)
+        h, w = self.image_size
+        self.cameras = {camera: SimCamera(camera, w, h, camera_fps)}
+        self.audio = {mic: SimMicrophone(mic, audio_rate, audio_block)}
+        self._t_ns = 0  # the clock before the first scene
+        self._events: list[tuple[int, str, dict]] = []
+        self._cam_t0 = 0
+        self._cam_j = 0
+        self._frame_ns = Fraction(NS) / Fraction(self.camera_fps)  # exact, as write_demonstrations
+
+    # -- the clock
+    def now_ns(self) -> int:
+        return self._t_ns if self.sim is None else self.sim.time_at_step(self.sim.k)
+
+    def advance_to(self, t_ns: int) -> None:
+        """Step the simulation (holding the follower's targets) until its time is at least ``t_ns``."""
+        if self.sim is None:
+            self._t_ns = max(self._t_ns, int(t_ns))
+            return
+        while self.now_ns() < t_ns:
+            self.step()
+
+    def _frame_time(self, j: int) -> int:
+        return self._cam_t0 + (j * self._frame_ns.numerator) // self._frame_ns.denominator
+
+    def step(self) -> None:
+        """One control step: the sim moves, the camera takes the frames now due, the mic gets the samples."""
+        sim = self.sim
+        obs = sim.step(self.follower.target, render=False)
+        now = int(obs["time_ns"])
+        cam = self.cameras[self.camera_name]
+        while self._frame_time(self._cam_j) <= now:
+            cam.publish(sim.render_at(self._frame_time(self._cam_j)), self._frame_time(self._cam_j))
+            self._cam_j += 1
+        self.audio[self.mic_name].push(obs["audio"], now)
+        for ev in sim.pop_events():
+            if ev["kind"] != "rattle_impact" or self.log_impacts:
+                self._events.append((ev["time_ns"], ev["kind"], ev["data"]))
+
+    # -- episode hooks
+    def begin_episode(self, plan: EpisodePlan, index: int) -> None:
+        """Build the scene ``plan.labels`` names: ``condition`` (has_screw | no_screw), ``scene`` (int)."""
+        cond = plan.labels.get("condition")
+        if cond not in CONDITIONS:
+            raise ValueError(f"episode {index}: label condition must be has_screw or no_screw, not {cond!r}")
+        self.scene, self.condition = int(plan.labels.get("scene", index)), cond
+        start = self.now_ns() + NS  # the clock runs on: 1 s after the previous episode
+        self.sim = SoundSortingSim((self.seed, self.scene), cond == "has_screw", image_size=self.image_size,
+                                   control_rate_hz=self.control_rate_hz, audio_rate=self.audio_rate,
+                                   start_time_ns=start)
+        obs = self.sim.reset()
+        t0 = int(obs["time_ns"])
+        self.follower.target = self.sim.q.copy()  # holding: the goal is where it is
+        self._events = []
+        self._cam_t0, self._cam_j = t0, 1
+        self.cameras[self.camera_name].publish(obs["image"], t0)  # frame 0 at the episode start
+        self.audio[self.mic_name].reset(self.sim, t0)
+
+    def episode_done(self) -> str | None:
+        return "outcome" if self.stop_on_outcome and self.sim is not None and self.sim.done() else None
+
+    def pop_events(self) -> list[tuple[int, str, dict]]:
+        out, self._events = self._events, []
+        return out
+
+    def end_episode(self, end_reason: str) -> dict:
+        sim = self.sim
+        self._events.append((self.now_ns(), "sim_outcome", {
+            "outcome": sim.outcome(), "success": sim.success(), "steps": sim.k, "grasped": sim.grasp_count > 0,
+            "impacts": int(sim.n_impacts), "cap_state": sim.cap_state, "landed_in": sim.landed_in,
+            "cap_xyz": [round(float(v), 4) for v in sim.cap]}))
+        return {"success": sim.success(),
+                "labels": {"outcome": sim.outcome() or "none", "grasped": str(sim.grasp_count > 0).lower()}}
+
+    def session(self, dataset, action_source, **kwargs) -> RecordingSession:
+        """A :class:`RecordingSession` on this rig (its clock, its hooks, robot type ``so101_sim``)."""
+        kwargs.setdefault("robot_type", "so101_sim")
+        kwargs.setdefault("task", "sound_sorting")
+        kwargs.setdefault("interactive", False)
+        return RecordingSession(dataset, follower=self.follower, action_source=action_source,
+                                cameras=self.cameras, audio=self.audio, rate_hz=self.control_rate_hz,
+                                clock=self.clock, hooks=[self], **kwargs)
+
+
+class ExpertSource:
+    """The scripted expert as an action source (privileged: it reads the cap's position, and the
+    condition unless ``decision`` says otherwise; see :class:`ScriptedExpert`). Its variation for
+    scene i comes from ``rng([seed, i, 1])``, as in ``write_demonstrations``. Ends the episode
+    (``"done"``) once its retract is finished; its phase events (shake_start, shake_end, decision)
+    go into the episode."""
+
+    def __init__(self, rig: SoundSortingRig, *, decision: str | None = None):
+        self.rig, self.decision = rig, decision
+        self.expert: ScriptedExpert | None = None
+        self._t_ns = 0
+
+    def begin_episode(self, plan: EpisodePlan, index: int) -> None:
+        rig = self.rig
+        self.expert = ScriptedExpert(rig.sim, np.random.default_rng([rig.seed, rig.scene, 1]), decision=self.decision)
+
+    def next_action(self, observation) -> np.ndarray:
+        self._t_ns = int(observation.time_ns)
+        step = observation.audio(self.rig.mic_name, 1.0 / self.rig.control_rate_hz)  # the last step's samples
+        return self.expert({"state": observation.state, "audio_block": step})
+
+    def episode_done(self) -> str | None:
+        return "done" if self.expert is not None and self.expert.done else None
+
+    def pop_events(self) -> list[tuple[int, str, dict]]:
+        return [(self._t_ns, kind, data) for kind, data in self.expert.pop_events()] if self.expert else []
+
+
+def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIONS, max_seconds: float = 15.0,
+                  task: str | None = None) -> list[EpisodePlan]:
+    """Scene i of each condition (seed ``(seed, i)``), all of one condition first, as ``evaluate_policy``."""
+    plans = []
+    for cond in conditions:
+        if cond not in CONDITIONS:
+            raise ValueError(f"unknown condition {cond!r} (has_screw or no_screw)")
+        for i in range(int(episodes_per_condition)):
+            labels = {**LABELS_BASE, "condition": cond, "scene": str(i), "scene_seed": f"{seed}-{i}"}
+            plans.append(EpisodePlan(float(max_seconds), labels, task=task, notes=NOTES))
+    return plans
+
+
+def run_sound_sorting(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
+                      conditions=CONDITIONS, max_seconds: float = 15.0, status=False, task: str | None = None,
+                      image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
+    """Closed-loop rollouts of ``action_source`` on the simulated rig, one recorded episode each.
+
+    ``status``: False (quiet), True (status lines on stderr) or a stream. Returns the session's
+    results (``success``, ``labels`` with ``condition``/``scene``/``outcome``, ``path``), in plan
+    order: all episodes of the first condition, then the next.
+    """
+    rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=True, **rig_kwargs)
+    plans = rollout_plans(episodes_per_condition=episodes_per_condition, seed=seed, conditions=conditions,
+                          max_seconds=max_seconds, task=task)
+    stream = None if isinstance(status, bool) else status
+    with rig.session(dataset, action_source, status=bool(status) or stream is not None, status_stream=stream) as s:
+        return s.record(plans, reset_seconds=0)
+
+
+def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_seconds: float = 30.0, status=False,
+                          image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
+    """Expert demonstrations through the session: episode i has a screw when i is even, scene ``(seed, i)``."""
+    rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
+    plans = []
+    for i in range(int(episodes)):
+        labels = {**LABELS_BASE, "condition": CONDITIONS[i % 2], "scene": str(i), "scene_seed": f"{seed}-{i}"}
+        plans.append(EpisodePlan(float(max_seconds), labels, task="sound_sorting", notes=NOTES))
+    stream = None if isinstance(status, bool) else status
+    with rig.session(dataset, ExpertSource(rig), status=bool(status) or stream is not None,
+                     status_stream=stream) as s:
+        return s.record(plans, reset_seconds=0)
