@@ -6,7 +6,10 @@ Modules (imported lazily, so ``import recorders`` loads neither OpenCV nor PortA
   :class:`GeneratedAudioSource` (WAV/array/generator paced by a thread)
 * :mod:`.camera`   - :class:`OpenCVCamera`, :class:`VideoFileCamera`, :class:`StallDetector`
 * :mod:`.sources`  - :class:`Observation`, action sources (:class:`LeaderArmSource`, ...)
-* :mod:`.session`  - :class:`RecordingSession`, :class:`EpisodePlan`
+* :mod:`.session`  - :class:`RecordingSession` (sans-IO: time from :mod:`.clock`), :class:`EpisodePlan`;
+  its parts :mod:`.pump` (:class:`StreamPump`), :mod:`.bus_monitor`, :mod:`.terminal`, :mod:`.episode`
+* :mod:`.clock`    - :class:`RealClock`, :class:`FakeClock` (the session's injected time)
+* :mod:`.sim`      - simulated rigs (:mod:`.sim.sound_sorting.rig`: :class:`SoundSortingRig`, ``run_sound_sorting``)
 * :mod:`.standins` - :class:`SimulatedRig` and test media
 * :mod:`.devices`  - device listing, :class:`HardwareRig`
 * :mod:`.so101`    - Feetech bus, servo simulator, SO-101 arms and calibration
@@ -25,7 +28,8 @@ _EXPORTS = {
     "Frame": "camera",
     "Observation": "sources", "LeaderArmSource": "sources", "ScriptedActions": "sources", "HoldPosition": "sources",
     "RecordingSession": "session", "EpisodePlan": "session", "EpisodeResult": "session",
-    "BusDeadError": "session", "RecorderError": "session",
+    "BusDeadError": "session", "RecorderError": "session", "EpisodeHooks": "sources",
+    "RealClock": "clock", "FakeClock": "clock",
     "SimulatedRig": "standins",
     "HardwareRig": "devices", "describe_devices": "devices",
 }

@@ -42,17 +42,14 @@ from __future__ import annotations
 
 import collections
 import json
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from miccheck_data.errors import DiskFullError, is_disk_full
-from miccheck_data.rates import check_rates
 from miccheck_data.writer import RobotSpec
 
 from .bus_monitor import BusMonitor, bus_errors
 from .clock import Clock, RealClock
+from .episode import EpisodePlan, EpisodeResult, degraded_streams, episode_summary, raise_save_failed
 from .errors import BusDeadError, RecorderError
 from .pump import StreamPump
 from .sources import Observation
@@ -64,31 +61,6 @@ __all__ = [
 ]
 
 NS = 1_000_000_000
-_HOOKS = ("begin_episode", "episode_done", "pop_events", "end_episode")
-
-
-@dataclass
-class EpisodePlan:
-    """One episode to record: length, labels, optional task override and free notes."""
-
-    seconds: float
-    labels: dict = field(default_factory=dict)
-    task: str | None = None
-    notes: str = ""
-
-
-@dataclass
-class EpisodeResult:
-    index: int  # position in the plan
-    episode_id: str | None
-    path: Path | None
-    end_reason: str  # completed, stopped, quit, interrupted, error, discarded, rerecord, or a hook's reason
-    saved: bool
-    duration_s: float
-    error: str | None = None
-    summary: dict = field(default_factory=dict)
-    success: bool | None = None
-    labels: dict = field(default_factory=dict)  # as stored (plan labels + those a hook added at the end)
 
 
 class RecordingSession:
@@ -293,8 +265,11 @@ class RecordingSession:
         discard = outcome in ("discarded", "rerecord")
         self.pump.put_event(stop_ns, "episode_end", reason=outcome, error=None if error is None else str(error))
         streams = self.pump.detach(stop_ns)
-        summary = self._summary(outcome, error, start_ns, stop_ns, streams, plan)
-        degraded = self._degraded(summary, streams)
+        summary = episode_summary(
+            outcome=outcome, error=error, duration_s=(stop_ns - start_ns) / NS, plan=plan, ctl=self._ctl,
+            monitors=self.monitors, streams=streams, rate_hz=self.rate_hz,
+            state_units=f"{self.state_units} (gripper: % of its calibrated range)" if self.follower else None)
+        degraded = degraded_streams(summary, streams, self.rate_hz if self.follower is not None else None)
         summary["degraded"] = [d.to_json() for d in degraded]
         if extra:
             summary["labels_added"] = extra
@@ -309,7 +284,7 @@ class RecordingSession:
                                     labels=extra or None)
                 saved = True
         except Exception as exc:
-            self._save_failed(writer, exc)
+            raise_save_failed(writer, self.dataset.root, exc)
         dur = (stop_ns - start_ns) / NS
         verb = {"rerecord": "discarded, re-recording", "discarded": "discarded"}.get(outcome, f"saved ({outcome})")
         msg = (f"episode {index + 1}/{total} {writer.episode_id}: {verb}, {dur:.1f} s, "
@@ -332,63 +307,6 @@ class RecordingSession:
             self.results.append(result)
             raise error
         return result
-
-    def _save_failed(self, writer, exc: Exception) -> None:
-        """Closing (or registering) the episode failed: keep what is on disk and raise a clear error.
-
-        A failed write (a full disk) leaves the ``.partial`` as of its last flush, never deleted:
-        ``miccheck recover`` rebuilds it. A file saved but not registered is registered by
-        ``recover`` too. Raises :class:`~miccheck_data.errors.DiskFullError` for a full disk (the
-        CLI prints it as ``miccheck: error: <file>: disk full ...``), else :class:`RecorderError`.
-        """
-        if writer.failed is not None:
-            writer.abort()
-            raise writer.failed from None
-        if writer.closed:  # saved as .h5, the manifest update failed
-            where = f"episode {writer.episode_id} was saved as {writer.path} but not registered"
-            if is_disk_full(exc):
-                raise DiskFullError(self.dataset.root, "manifest.json", f"disk full (No space left on device); {where}: "
-                                    f"run `miccheck recover {self.dataset.root}` once there is free space") from None
-            raise RecorderError(f"{where} ({exc}): run `miccheck recover {self.dataset.root}`") from exc
-        kept = writer.abort()
-        raise RecorderError(f"episode {writer.episode_id}: could not be saved: {exc}; the recording up to its last "
-                            f"flush is kept in {kept}: run `miccheck recover` on it") from exc
-
-    def _degraded(self, summary: dict, streams: dict) -> list:
-        """Streams that delivered below the degraded threshold (see miccheck_data.rates)."""
-        counts = {}
-        if self.follower is not None:
-            counts["robot"] = (summary["control"]["rows"], self.rate_hz)
-        for n, c in streams["cameras"].items():
-            counts[f"cameras/{n}"] = (c["frames"], c["fps_nominal"])
-        for n, a in streams["audio"].items():
-            counts[f"audio/{n}"] = (a["samples"], a["sample_rate"])
-        return check_rates(counts, summary["duration_s"])
-
-    def _summary(self, outcome, error, start_ns, stop_ns, streams, plan) -> dict:
-        c = self._ctl
-        dur = max(1e-9, (stop_ns - start_ns) / NS)
-        buses = {n: m.totals() for n, m in self.monitors.items()}
-        return {
-            "recorder": "recorders.session",
-            "end_reason": outcome,
-            "error": None if error is None else str(error),
-            "duration_s": round(dur, 3),
-            "user_notes": plan.notes,
-            "state_units": f"{self.state_units} (gripper: % of its calibrated range)" if self.follower else None,
-            "control": {
-                "nominal_hz": self.rate_hz,
-                "achieved_hz": round(c.get("rows", 0) / dur, 3),
-                "ticks": c.get("ticks", 0), "rows": c.get("rows", 0),
-                "missed_ticks": c.get("missed", 0), "overruns": c.get("overruns", 0),
-                "max_tick_ms": round(c.get("max_tick_ns", 0) / 1e6, 3),
-            },
-            "buses": buses,
-            "faults_total": sum(b["fault_events"] for b in buses.values()),
-            "bus_errors": sum(m.failed_ops for m in self.monitors.values()),
-            "cameras": streams["cameras"],
-            "audio": streams["audio"],
-        }
 
     # -- the control loop
     def _bus_op(self, name: str, fn, *args):
