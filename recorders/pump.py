@@ -98,11 +98,16 @@ class StreamPump:
             self._detach_deadline = self.clock.now_ns() + int(timeout_s * NS)
         if self._thread is None:  # stepped clock: finish inline, letting (simulated) time pass
             period = max(1, int(self.period_s * NS))
-            while True:
+            for _ in range(int(timeout_s * NS) // period + 3):  # bounded even if the clock stood still
                 self.service(self.clock.now_ns())
                 if self._detached.is_set():
                     break
                 self.clock.sleep_until(self.clock.now_ns() + period)
+            else:
+                with self._lock:
+                    self._writer = None
+                if self.error is None:
+                    self.error = RecorderError("stream pump did not finish the episode: the clock did not advance")
         elif not self._detached.wait(timeout_s + 2.0):
             # The pump thread is wedged (or died): take the writer back anyway.
             with self._lock:

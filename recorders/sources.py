@@ -31,7 +31,9 @@ class Observation:
 
     ``state``: follower joints (None when the read failed this tick).
     ``frames``: the latest frame of each camera (RGB + capture time).
-    ``audio(name, seconds)``: the most recent samples of a microphone, int16 (n, channels).
+    ``audio(name, seconds)``: the most recent samples of a microphone, int16 (n, channels), oldest
+    first (a device returns what it has captured so far, so fewer at the start; the simulated rig
+    returns exactly ``round(seconds * rate)``, zero-padded before the episode start).
     """
 
     time_ns: int
