@@ -218,7 +218,8 @@ class RecordingSession:
         self.start()
         if self.pump.error is not None:
             raise RecorderError(f"stream pump failed: {self.pump.error}")
-        self._call_hooks("begin_episode", plan, index)
+        if self._call_hooks("begin_episode", plan, index):
+            self._last_sent = None  # a hook reset the world: the goal is where the follower now is
         labels = {k: str(v) for k, v in plan.labels.items()}
         writer = self.dataset.new_episode(
             task=plan.task if plan.task is not None else self.task, robot_type=self.robot_type,
@@ -230,7 +231,6 @@ class RecordingSession:
         start_ns = self.clock.now_ns()
         for m in self.monitors.values():
             m.begin(start_ns)
-        self._last_sent = None
         self.pump.attach(writer, start_ns)
         label_text = ",".join(f"{k}={v}" for k, v in labels.items() if v) or "-"
         self.status.message(f"episode {index + 1}/{total} ({writer.episode_id}, {label_text}): "
