@@ -43,12 +43,14 @@ from fractions import Fraction
 
 import numpy as np
 
-from miccheck_data.sim.sound_sorting import JOINT_NAMES, LABELS_BASE, ScriptedExpert, SoundSortingSim
 from miccheck_data.writer import AudioSpec, CameraSpec
 
 from ...audio import TimedBlock, dbfs
 from ...camera import Frame
 from ...session import EpisodePlan, EpisodeResult, RecordingSession
+from .env import SoundSortingSim
+from .expert import ScriptedExpert
+from .world import JOINT_NAMES, LABELS_BASE
 
 __all__ = ["ExpertSource", "SoundSortingRig", "record_demonstrations", "run_sound_sorting", "rollout_plans"]
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from miccheck_data import Dataset
-from miccheck_data.sim.sound_sorting import ScriptedExpert, evaluate_policy, write_demonstrations
+from recorders.sim.sound_sorting import ScriptedExpert, evaluate_policy, write_demonstrations
 from miccheck_data.validate import validate_episode
 from recorders.sim.sound_sorting.rig import SoundSortingRig, record_demonstrations, rollout_plans, run_sound_sorting
 from recorders.sources import HoldPosition
@@ -69,7 +69,7 @@ class ListeningExpert:
 
 
 def test_rollout_reproduces_evaluate_policy(tmp_path):
-    from miccheck_data.sim.sound_sorting import make_expert_policy
+    from recorders.sim.sound_sorting import make_expert_policy
 
     policy_fn, reset_fn = make_expert_policy(decision="audio", seed=4)
     old = evaluate_policy(policy_fn, reset_fn=reset_fn, episodes_per_condition=1, seed=7)
