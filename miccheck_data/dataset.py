@@ -354,19 +354,8 @@ class Dataset:
     def select(self, *, split: str | None = None, **labels: str) -> list[dict]:
         """Manifest entries whose labels match every ``key=value`` (value may be a list) and split."""
         ids = set(self.manifest["splits"][split]) if split else None
-        out = []
-        for e in self.entries:
-            if ids is not None and e["episode_id"] not in ids:
-                continue
-            ok = True
-            for k, v in labels.items():
-                allowed = v if isinstance(v, (list, tuple, set)) else [v]
-                if e["labels"].get(k) not in allowed:
-                    ok = False
-                    break
-            if ok:
-                out.append(e)
-        return out
+        return [e for e in self.entries
+                if (ids is None or e["episode_id"] in ids) and schema.labels_match(e["labels"], labels)]
 
     def filter(self, *, split: str | None = None, **labels: str) -> list[EpisodeReader]:
         return [EpisodeReader(self.episode_path(e)) for e in self.select(split=split, **labels)]

@@ -59,6 +59,12 @@ BLOCK_GAP = 2  # the recorder saw a time jump before this block: samples are mis
 # Label keys every episode carries (empty string when not applicable).
 REQUIRED_LABELS = ("object", "interaction", "condition")
 
+
+def labels_match(labels: dict, where: dict) -> bool:
+    """Whether an episode's ``labels`` have every ``key: value`` of ``where`` (a value may be a list, tuple or
+    set of allowed values). The one label filter of datasets, views and Hub copies."""
+    return all(labels.get(k) in (v if isinstance(v, (list, tuple, set)) else [v]) for k, v in where.items())
+
 # Root attributes: name -> (python type, required).
 ROOT_ATTRS = {
     "schema": (str, True),

@@ -17,11 +17,11 @@ import torch
 
 from miccheck_data import AudioSpec, Dataset, DatasetError, SchemaVersionError
 from miccheck_data.hub._common import attrs_to_json
-from miccheck_data.hub.episodes import HubEpisodes, StreamingAudioWindows, stream_audio_windows
+from miccheck_data.hub.episodes import HubEpisodes
 from miccheck_data.hub.export import export_hf
 from miccheck_data.hub.importer import import_hf, load_config
 from miccheck_data.schema import BLOCK_GAP, SCHEMA_VERSION
-from miccheck_data.views import AudioWindows, PolicyFrames
+from miccheck_data.views import AudioWindows, PolicyFrames, StreamingAudioWindows, stream_audio_windows
 from miccheck_data.windowing import WindowSpec
 
 from conftest import write_episode
@@ -260,6 +260,32 @@ def test_views_read_a_datasets_copy(exported, mixed, cache):
     _same_items(a, pickle.loads(pickle.dumps(b)), [0, len(a) - 1])
     batch = next(iter(torch.utils.data.DataLoader(hub_view, batch_size=4, num_workers=2)))
     assert torch.equal(batch["observation.state"][1], ref[1]["observation.state"])
+
+
+def test_reader_and_hub_episode_satisfy_the_views_protocol(exported, mixed, cache):
+    """EpisodeReader and HubEpisode both provide the declared episode interface, and a view reads a list
+    that mixes them exactly as it reads each kind alone."""
+    from miccheck_data.reader import EpisodeReader
+    from miccheck_data.views import AudioSource, CameraSource, EpisodeSource, RobotSource
+
+    out, _ = exported
+    robot = {"object": ["glass_cup", "plush_toy"]}
+    files = [e for e in mixed.filter(**robot)]
+    hub = [e for e in HubEpisodes.open(out, cache_dir=cache) if e.has_robot]
+    assert len(files) == len(hub) == 2
+    for ep in files + hub:
+        assert isinstance(ep, EpisodeSource), type(ep)
+        assert isinstance(ep.audio(), AudioSource) and isinstance(ep.camera(), CameraSource)
+        assert isinstance(ep.robot, RobotSource)
+    assert isinstance(files[0], EpisodeReader) and not isinstance(object(), EpisodeSource)
+    assert not isinstance(files[0].audio(), CameraSource)  # the check can fail
+    assert [e.episode_id for e in hub] == [e.episode_id for e in files]
+    both, ref = PolicyFrames([files[0], hub[1]], chunk_size=8), PolicyFrames(files, chunk_size=8)
+    _same_items(ref, both, np.linspace(0, len(ref) - 1, 12).astype(int))
+    spec = WindowSpec(0.25)
+    a = AudioWindows([hub[0], files[1]], window=spec, sample_rate=48_000)
+    b = AudioWindows(files, window=spec, sample_rate=48_000)
+    _same_items(b, a, range(len(b)))
 
 
 def test_streaming_windows_match_audio_windows(exported, mixed, cache):

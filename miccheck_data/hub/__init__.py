@@ -3,8 +3,9 @@
 * ``export_hf`` / ``import_hf``: a dataset <-> a Hub dataset folder of Parquet configs (``export.py``,
   ``importer.py``); the round trip rebuilds every episode file with its streams bit-exact.
 * ``publish_dataset``: build that folder and upload it with ``huggingface_hub`` (``publish.py``).
-* ``HubEpisodes`` / ``hub_episodes``: the views' episode interface over a ``datasets`` copy, and
-  ``stream_audio_windows`` / ``StreamingAudioWindows`` for ``streaming=True`` (``episodes.py``).
+* ``HubEpisodes`` / ``hub_episodes`` / ``iter_hub_episodes``: the views' episode interface over a ``datasets``
+  copy, ``streaming=True`` included (``episodes.py``). The views stand above these adapters and import them
+  (the streaming view is ``miccheck_data.views.stream_audio_windows``); nothing here imports the views.
 * ``export_lerobot``: the LeRobotDataset v3.0 layout with videos and an audio side folder (``lerobot.py``).
 
 Heavy libraries (``datasets``, ``huggingface_hub``, ``pyarrow``) are imported when a function runs.
@@ -12,7 +13,7 @@ Heavy libraries (``datasets``, ``huggingface_hub``, ``pyarrow``) are imported wh
 from __future__ import annotations
 
 __all__ = ["export_hf", "import_hf", "publish_dataset", "export_lerobot", "HubEpisodes", "hub_episodes",
-           "stream_audio_windows", "StreamingAudioWindows"]
+           "iter_hub_episodes"]
 
 
 def __getattr__(name):
@@ -32,7 +33,7 @@ def __getattr__(name):
         from .lerobot import export_lerobot
 
         return export_lerobot
-    if name in ("HubEpisodes", "hub_episodes", "stream_audio_windows", "StreamingAudioWindows"):
+    if name in ("HubEpisodes", "hub_episodes", "iter_hub_episodes"):
         from . import episodes
 
         return getattr(episodes, name)

@@ -24,8 +24,9 @@ by ``episode_index``: audio and events from ``episodes``, joints from ``frames``
 camera configs (else from ``frames``). Samples decode exactly as from the episode files: JPEG with the
 same OpenCV decoder, audio from FLAC (lossless).
 
-``stream_audio_windows`` / ``StreamingAudioWindows`` yield ``AudioWindows`` items from
-``load_dataset(folder, "episodes", streaming=True)``, one episode at a time.
+``iter_hub_episodes`` yields one ``HubEpisode`` per row of ``load_dataset(folder, "episodes",
+streaming=True)``; the streaming view ``miccheck_data.views.stream_audio_windows`` stands on it. The views
+stand above these adapters: nothing here imports ``miccheck_data.views``.
 """
 from __future__ import annotations
 
@@ -39,8 +40,7 @@ from ..errors import DatasetError, EpisodeFormatError
 from ..reader import Event, decode_jpeg, episode_time_range_ns
 from ._common import EPISODES_CONFIG, FRAMES_CONFIG, SPLIT, attrs_from_json, decode_audio
 
-__all__ = ["HubEpisode", "HubEpisodes", "hub_episodes", "is_hub_source", "stream_audio_windows",
-           "StreamingAudioWindows"]
+__all__ = ["HubEpisode", "HubEpisodes", "hub_episodes", "is_hub_source", "iter_hub_episodes"]
 
 
 def _is_hf(obj) -> bool:
@@ -664,10 +664,6 @@ def is_hub_source(obj) -> bool:
     return False
 
 
-def _matches(ep: HubEpisode, where: dict) -> bool:
-    return all(ep.labels.get(k) in (v if isinstance(v, (list, tuple, set)) else [v]) for k, v in where.items())
-
-
 def hub_episodes(source, where: dict | None = None, split: str | None = None) -> list[HubEpisode]:
     """Episodes of a Hub copy filtered by label values (``where``) and a MicCheck manifest split."""
     where = where or {}
@@ -684,60 +680,21 @@ def hub_episodes(source, where: dict | None = None, split: str | None = None) ->
             ds = _one_split(source)
             if type(ds).__name__ == "IterableDataset":
                 raise DatasetError(None, "streaming", "a streaming dataset has no random access: use "
-                                                      "miccheck_data.hub.stream_audio_windows (or StreamingAudioWindows)")
+                                                      "miccheck_data.views.stream_audio_windows (or StreamingAudioWindows)")
             hub = HubEpisodes.from_datasets(ds)
         eps = hub.episodes
-    eps = [e for e in eps if _matches(e, where) and (split is None or split in e.splits)]
+    eps = [e for e in eps if schema.labels_match(e.labels, where) and (split is None or split in e.splits)]
     if not eps:
         raise DatasetError(None, "episodes", f"no episodes match {where or 'the source'}"
                            + (f" in split {split!r}" if split else ""))
     return eps
 
 
-# ---------------------------------------------------------------------------------------- streaming
-def stream_audio_windows(source, *, window=None, label_key: str = "object", classes: list[str] | None = None,
-                         sample_rate: int | None = None, mic: str | None = None, clip: bool = False,
-                         min_contact_s: float = 0.05, blank_label: str = "blank", where: dict | None = None,
-                         split: str | None = None):
-    """Yield ``(waveform int16 (channels, samples), label)`` windows from the ``episodes`` config, one episode
-    at a time, exactly as ``AudioWindows`` cuts and labels them (contact events -> ``blank``).
-
-    ``source`` is ``load_dataset(folder, "episodes", streaming=True)`` (or any iterable of its rows). With
-    ``classes`` the label is that list's index (like ``AudioWindows``), without it the label name.
-    ``sample_rate`` resamples every episode to one rate (default: each episode's own).
-    """
-    from ..views.audio_windows import AudioWindows
-    from ..windowing import WindowSpec
-
-    window = window or WindowSpec(1.0)
+def iter_hub_episodes(source, where: dict | None = None, split: str | None = None, *, name: str = "stream"):
+    """One ``HubEpisode`` per row of an ``episodes`` config, in row order, read one at a time (so a
+    ``streaming=True`` dataset works), filtered by label values (``where``) and a manifest split."""
     where = where or {}
     for row in _one_split(source):
-        ep = HubEpisode.from_episode_row(row, source="stream")
-        if not _matches(ep, where) or (split is not None and split not in ep.splits):
-            continue
-        if not ep.audio_names:
-            continue
-        view = AudioWindows([ep], window=window, label_key=label_key, sample_rate=sample_rate, mic=mic,
-                            classes=classes, clip=clip, min_contact_s=min_contact_s, blank_label=blank_label)
-        for i in range(len(view)):
-            x, y = view[i]
-            yield x, (y if classes is not None else view.classes[y])
-
-
-def _torch_iterable():
-    from torch.utils.data import IterableDataset
-
-    return IterableDataset
-
-
-class StreamingAudioWindows(_torch_iterable()):
-    """A torch ``IterableDataset`` over ``stream_audio_windows`` (``datasets`` shards files across DataLoader
-    workers itself when the source is a streaming ``datasets`` object)."""
-
-    def __init__(self, source, **kwargs):
-        super().__init__()
-        self.source = source
-        self.kwargs = kwargs
-
-    def __iter__(self):
-        return stream_audio_windows(self.source, **self.kwargs)
+        ep = HubEpisode.from_episode_row(row, source=name)
+        if schema.labels_match(ep.labels, where) and (split is None or split in ep.splits):
+            yield ep

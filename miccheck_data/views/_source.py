@@ -1,15 +1,18 @@
-"""Resolve what a view reads: a dataset folder, a Dataset, or a list of episode files."""
+"""Resolve what a view reads: a dataset folder, a Dataset, a Hub copy, or a list of episode files or episodes."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from ..dataset import Dataset
 from ..errors import DatasetError
 from ..reader import EpisodeReader
+from ..schema import labels_match
+from .episode import EpisodeSource
 
 
-def resolve_episodes(source, where: dict | None = None, split: str | None = None) -> list[EpisodeReader]:
-    """Episode readers for ``source``, filtered by label values (``where``) and a manifest split."""
+def resolve_episodes(source, where: dict | None = None, split: str | None = None) -> list[EpisodeSource]:
+    """The episodes of ``source``, filtered by label values (``where``) and a manifest split."""
     where = where or {}
     from ..hub.episodes import hub_episodes, is_hub_source  # Hugging Face `datasets` copies (miccheck export hf)
 
@@ -27,9 +30,10 @@ def resolve_episodes(source, where: dict | None = None, split: str | None = None
     else:
         if split:
             raise DatasetError(None, "split", "a manifest split needs a dataset folder, not a list of files")
-        readers = [s if isinstance(s, EpisodeReader) else EpisodeReader(s) for s in source]
-        readers = [r for r in readers
-                   if all(r.labels.get(k) in (v if isinstance(v, (list, tuple, set)) else [v]) for k, v in where.items())]
+        # Paths are opened; anything else is an episode already (an EpisodeReader, a HubEpisode, or any
+        # other object with the views' interface, episode.EpisodeSource).
+        readers = [EpisodeReader(s) if isinstance(s, (str, os.PathLike)) else s for s in source]
+        readers = [r for r in readers if labels_match(r.labels, where)]
     if not readers:
         raise DatasetError(getattr(source, "root", None), "episodes", f"no episodes match {where or 'the source'}")
     return readers
