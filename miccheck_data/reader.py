@@ -68,9 +68,9 @@ class AudioStream(_Stream):
         self.name = name
         attrs = reader._attrs(self.group_path)
         try:
-            self.sample_rate = int(attrs["sample_rate"])
-            self.channels = int(attrs["channels"])
-            self.device = json.loads(attrs.get("device", "{}"))
+            self.sample_rate = int(attrs[schema.SAMPLE_RATE])
+            self.channels = int(attrs[schema.CHANNELS])
+            self.device = json.loads(attrs.get(schema.DEVICE, "{}"))
         except Exception as exc:
             raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
         self.blocks = reader._read_small(f"{self.group_path}/blocks")
@@ -143,14 +143,14 @@ class CameraStream(_Stream):
         self.name = name
         attrs = reader._attrs(self.group_path)
         try:
-            self.encoding = str(attrs["encoding"])
-            self.width = int(attrs["width"])
-            self.height = int(attrs["height"])
-            self.fps = float(attrs["fps"])
+            self.encoding = str(attrs[schema.ENCODING])
+            self.width = int(attrs[schema.WIDTH])
+            self.height = int(attrs[schema.HEIGHT])
+            self.fps = float(attrs[schema.FPS])
         except Exception as exc:
             raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
         if self.encoding not in schema.CAMERA_ENCODINGS:
-            raise self._fail("attrs/encoding", f"unknown encoding {self.encoding!r}")
+            raise self._fail(f"attrs/{schema.ENCODING}", f"unknown encoding {self.encoding!r}")
         self.time_ns = reader._read_small(f"{self.group_path}/time_ns")
         n_frames = self._ds("frames").shape[0]
         if n_frames != len(self.time_ns):
@@ -200,10 +200,10 @@ class RobotStream(_Stream):
         super().__init__(reader, "robot")
         attrs = reader._attrs("robot")
         try:
-            self.joint_names = json.loads(attrs["joint_names"])
-            self.action_names = json.loads(attrs.get("action_names", attrs["joint_names"]))
-            self.state_units = str(attrs["state_units"])
-            self.action_units = str(attrs["action_units"])
+            self.joint_names = json.loads(attrs[schema.JOINT_NAMES])
+            self.action_names = json.loads(attrs.get(schema.ACTION_NAMES, attrs[schema.JOINT_NAMES]))
+            self.state_units = str(attrs[schema.STATE_UNITS])
+            self.action_units = str(attrs[schema.ACTION_UNITS])
         except Exception as exc:
             raise self._fail("attrs", f"missing or bad attribute: {exc}") from None
         self.time_ns = reader._read_small("robot/time_ns")

@@ -261,7 +261,7 @@ def _rebuild(partial: Path, final: Path, remove_partial: bool, *, guarded: bool 
                 _copy_truncated(g_src["pcm"], g_dst, "pcm", n_samples)
                 streams[f"audio/{name}"] = n_samples
                 if n_samples:
-                    sr = int(g_src.attrs["sample_rate"])
+                    sr = int(g_src.attrs[schema.SAMPLE_RATE])
                     see(int(blocks["host_time_ns"][0]), int(schema.sample_times_ns(blocks, sr, n_samples - 1)))
             for name in src.get("cameras", {}):
                 g_src, g_dst = src["cameras"][name], dst["cameras"].create_group(name)

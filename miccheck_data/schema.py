@@ -101,6 +101,30 @@ def attr_has_type(value, typ) -> bool:
 
 CAMERA_ENCODINGS = ("jpeg", "raw")
 
+# Stream group attributes. Code names them through these constants (never as string literals), and the
+# tables below say which attributes each group carries (besides ``attrs_crc32``, see checksums.py) and the
+# Python type each has as h5py reads it back (``attr_has_type``). ``docs/schema.md`` gives their meaning.
+SAMPLE_RATE = "sample_rate"  # int, Hz: the device's nominal rate
+CHANNELS = "channels"  # int: pcm.shape[1]
+DEVICE = "device"  # str: JSON object describing the capture device
+WIDTH = "width"  # int, pixels
+HEIGHT = "height"  # int, pixels
+FPS = "fps"  # float: the requested frame rate
+ENCODING = "encoding"  # str: one of CAMERA_ENCODINGS
+PIXEL_FORMAT = "pixel_format"  # str: always PIXEL_FORMAT_RGB24
+JPEG_QUALITY = "jpeg_quality"  # int, 1-100
+JOINT_NAMES = "joint_names"  # str: JSON list, one name per state column
+ACTION_NAMES = "action_names"  # str: JSON list, one name per action column (absent in old files: = joint_names)
+STATE_UNITS = "state_units"  # str, e.g. "deg"
+ACTION_UNITS = "action_units"  # str
+
+PIXEL_FORMAT_RGB24 = "rgb24"
+
+AUDIO_ATTRS = {SAMPLE_RATE: int, CHANNELS: int, DEVICE: str}
+CAMERA_ATTRS = {WIDTH: int, HEIGHT: int, FPS: float, ENCODING: str, PIXEL_FORMAT: str, JPEG_QUALITY: int, DEVICE: str}
+ROBOT_ATTRS = {JOINT_NAMES: str, ACTION_NAMES: str, STATE_UNITS: str, ACTION_UNITS: str}
+STREAM_ATTRS = {"audio": AUDIO_ATTRS, "cameras": CAMERA_ATTRS, "robot": ROBOT_ATTRS}  # top-level group -> table
+
 # Top-level groups: name -> schema version from which it is required (None: optional). No others exist.
 TOP_GROUPS = {"audio": (1, 0), "cameras": (1, 0), "robot": None, "events": (1, 1)}
 

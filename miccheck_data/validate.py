@@ -228,13 +228,13 @@ def _check_root(c: _Checker, f: h5py.File) -> None:
 def _check_audio(c: _Checker, f: h5py.File, g: str) -> None:
     grp = f[g]
     try:
-        sr = int(grp.attrs["sample_rate"])
-        channels = int(grp.attrs["channels"])
+        sr = int(grp.attrs[schema.SAMPLE_RATE])
+        channels = int(grp.attrs[schema.CHANNELS])
     except Exception:
         c.add(f"{g}/attrs", "sample_rate and channels attributes required")
         return
     if sr <= 0:
-        c.add(f"{g}/attrs/sample_rate", f"must be positive, found {sr}")
+        c.add(f"{g}/attrs/{schema.SAMPLE_RATE}", f"must be positive, found {sr}")
         return
     if "pcm" in grp and isinstance(grp["pcm"], h5py.Dataset):
         ds = grp["pcm"]
@@ -270,20 +270,20 @@ def _check_audio(c: _Checker, f: h5py.File, g: str) -> None:
     if samples >= sr // 2 and dt > 0:  # need ~0.5 s of clean blocks for a meaningful estimate
         implied = samples * 1e9 / dt
         if abs(implied / sr - 1.0) > RATE_TOLERANCE:
-            c.add(f"{g}/attrs/sample_rate",
+            c.add(f"{g}/attrs/{schema.SAMPLE_RATE}",
                   f"sample rate {sr} Hz disagrees with the capture-block table ({implied:.0f} Hz implied)")
 
 
 def _check_camera(c: _Checker, f: h5py.File, g: str, decode: bool) -> None:
     grp = f[g]
-    enc = grp.attrs.get("encoding")
+    enc = grp.attrs.get(schema.ENCODING)
     try:
-        w, h = int(grp.attrs["width"]), int(grp.attrs["height"])
+        w, h = int(grp.attrs[schema.WIDTH]), int(grp.attrs[schema.HEIGHT])
     except Exception:
         c.add(f"{g}/attrs", "width and height attributes required")
         return
     if enc not in schema.CAMERA_ENCODINGS:
-        c.add(f"{g}/attrs/encoding", f"unknown encoding {enc!r}")
+        c.add(f"{g}/attrs/{schema.ENCODING}", f"unknown encoding {enc!r}")
         return
     t = c.read(f, f"{g}/time_ns")
     c.times(f"{g}/time_ns", t)
@@ -328,10 +328,10 @@ def _check_camera(c: _Checker, f: h5py.File, g: str, decode: bool) -> None:
 def _check_robot(c: _Checker, f: h5py.File) -> None:
     grp = f["robot"]
     try:
-        names = json.loads(grp.attrs["joint_names"])
-        action_names = json.loads(grp.attrs.get("action_names", grp.attrs["joint_names"]))
+        names = json.loads(grp.attrs[schema.JOINT_NAMES])
+        action_names = json.loads(grp.attrs.get(schema.ACTION_NAMES, grp.attrs[schema.JOINT_NAMES]))
     except Exception:
-        c.add("robot/attrs/joint_names", "missing or not a JSON list")
+        c.add(f"robot/attrs/{schema.JOINT_NAMES}", "missing or not a JSON list")
         return
     t = c.read(f, "robot/time_ns")
     c.times("robot/time_ns", t)

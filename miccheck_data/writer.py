@@ -266,9 +266,9 @@ class EpisodeWriter:
             g.create_dataset("pcm", shape=(0, spec.channels), maxshape=(None, spec.channels),
                              dtype="<i2", chunks=(chunk, spec.channels), fletcher32=True)
             g.create_dataset("blocks", shape=(0,), maxshape=(None,), dtype=schema.BLOCK_DTYPE, chunks=(1024,), fletcher32=True)
-            g.attrs["sample_rate"] = int(spec.sample_rate)
-            g.attrs["channels"] = int(spec.channels)
-            g.attrs["device"] = json.dumps(spec.device, sort_keys=True, default=str)
+            g.attrs[schema.SAMPLE_RATE] = int(spec.sample_rate)
+            g.attrs[schema.CHANNELS] = int(spec.channels)
+            g.attrs[schema.DEVICE] = json.dumps(spec.device, sort_keys=True, default=str)
 
         cams = f.create_group("cameras")
         for name, spec in self._cameras.items():
@@ -283,13 +283,13 @@ class EpisodeWriter:
                                  chunks=(1, spec.height, spec.width, 3))
             g.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(1024,), fletcher32=True)
             checksums.create_crc_dataset(g)  # CRC-32 of each frame's stored bytes (schema 1.2)
-            for key in ("width", "height"):
-                g.attrs[key] = int(getattr(spec, key))
-            g.attrs["fps"] = float(spec.fps)
-            g.attrs["encoding"] = spec.encoding
-            g.attrs["pixel_format"] = "rgb24"
-            g.attrs["jpeg_quality"] = int(spec.jpeg_quality)
-            g.attrs["device"] = json.dumps(spec.device, sort_keys=True, default=str)
+            g.attrs[schema.WIDTH] = int(spec.width)
+            g.attrs[schema.HEIGHT] = int(spec.height)
+            g.attrs[schema.FPS] = float(spec.fps)
+            g.attrs[schema.ENCODING] = spec.encoding
+            g.attrs[schema.PIXEL_FORMAT] = schema.PIXEL_FORMAT_RGB24
+            g.attrs[schema.JPEG_QUALITY] = int(spec.jpeg_quality)
+            g.attrs[schema.DEVICE] = json.dumps(spec.device, sort_keys=True, default=str)
 
         if self._robot is not None:
             r = self._robot
@@ -303,10 +303,10 @@ class EpisodeWriter:
                              chunks=(1024, len(names)), fletcher32=True)
             g.create_dataset("action", shape=(0, len(action_names)), maxshape=(None, len(action_names)),
                              dtype="<f4", chunks=(1024, len(action_names)), fletcher32=True)
-            g.attrs["joint_names"] = json.dumps(list(names))
-            g.attrs["action_names"] = json.dumps(list(action_names))
-            g.attrs["state_units"] = r.state_units
-            g.attrs["action_units"] = r.action_units or r.state_units
+            g.attrs[schema.JOINT_NAMES] = json.dumps(list(names))
+            g.attrs[schema.ACTION_NAMES] = json.dumps(list(action_names))
+            g.attrs[schema.STATE_UNITS] = r.state_units
+            g.attrs[schema.ACTION_UNITS] = r.action_units or r.state_units
             self._robot_dims = (len(names), len(action_names))
 
         ev = f.create_group("events")

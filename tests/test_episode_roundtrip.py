@@ -217,3 +217,23 @@ def test_reader_on_partial_requires_opt_in(tmp_path):
         EpisodeReader(tmp_path / "p.h5.partial")
     assert EpisodeReader(tmp_path / "p.h5.partial", allow_partial=True).audio().n_samples == 480
     w.close()
+
+
+def test_stream_attributes_are_the_schema_tables(episode_path):
+    """Every stream group carries exactly the attributes of its schema table (plus ``attrs_crc32``), each
+    with the table's type, and docs/schema.md names each one."""
+    from pathlib import Path
+
+    from miccheck_data import schema
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "schema.md").read_text(encoding="utf-8")
+    with h5py.File(episode_path, "r") as f:
+        groups = {top: [f[top]] if top == "robot" else [f[top][n] for n in f[top]] for top in schema.STREAM_ATTRS}
+        assert all(groups.values()), {k: len(v) for k, v in groups.items()}
+        for top, table in schema.STREAM_ATTRS.items():
+            for g in groups[top]:
+                attrs = dict(g.attrs)
+                assert set(attrs) - {"attrs_crc32"} == set(table), (g.name, sorted(attrs))
+                for key, typ in table.items():
+                    assert schema.attr_has_type(attrs[key], typ), (g.name, key, type(attrs[key]))
+                    assert f"`{key}`" in doc, key

@@ -371,7 +371,7 @@ class HubEpisode:
             for f in schema.BLOCK_DTYPE.names:
                 blocks[f] = b[f]
             gattrs = attrs_from_json(s.get("attrs") or "", where=f"{source}/audio/{s['name']}")
-            device = json.loads(str(gattrs.get("device", "{}")) or "{}")
+            device = json.loads(str(gattrs.get(schema.DEVICE, "{}")) or "{}")
             loader = _FlacAudio(data, int(s["channels"]), int(s["n_samples"]), f"{ep.path}: audio/{s['name']}")
             ep._audio[s["name"]] = HubAudioStream(ep, s["name"], s["sample_rate"], s["channels"], s["n_samples"],
                                                   loader, blocks=blocks, device=device)

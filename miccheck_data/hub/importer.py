@@ -157,7 +157,7 @@ def _write_episode(root: Path, row: dict, frames, frame_range, cams: dict, cam_r
         size = [int(positive(c[k], f"{where}/cameras/{name}/{k}")) for k in ("width", "height")]
         fps = positive(c["fps"], f"{where}/cameras/{name}/fps", allow_zero=True)
         cam_specs[name] = CameraSpec(size[0], size[1], fps, encoding=c["encoding"],
-                                     jpeg_quality=int(ga.get("jpeg_quality", 90)))
+                                     jpeg_quality=int(ga.get(schema.JPEG_QUALITY, 90)))
         cam_attrs[name] = ga
     path = inside(root, file, where)  # only now is a path built, from checked parts
     robot = row["robot"]
