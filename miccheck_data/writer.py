@@ -5,7 +5,8 @@ dies with dirty metadata in memory. The writer therefore creates the whole
 layout (every group, dataset and attribute) and flushes before the first
 sample, then buffers appends in memory and writes + flushes them about once a
 second. A killed writer leaves ``<name>.partial`` readable up to its last
-flush; ``miccheck recover`` turns that into a valid episode.
+flush; ``miccheck recover`` turns that into a valid episode. The specs and the layout are in
+``layout.py``; this module appends, flushes and closes.
 """
 from __future__ import annotations
 
@@ -15,16 +16,15 @@ import threading
 import time
 import uuid
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 
-from . import checksums, partial, schema
+from . import checksums, layout, partial, schema
 from .errors import DiskFullError, EpisodeExistsError, MicCheckError, WriterError, is_disk_full
+from .layout import AudioSpec, CameraSpec, RobotSpec  # noqa: F401 (the specs' public home is here too)
 
 __all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
 
@@ -32,50 +32,6 @@ __all__ = ["AudioSpec", "CameraSpec", "RobotSpec", "EpisodeWriter"]
 # the last flush that fully succeeded. A failed flush (a full disk) can leave shapes on disk that
 # point past the data actually written; recovery keeps no row beyond these counts.
 FLUSHED_ROWS = schema.PARTIAL_ROWS_ATTR
-
-
-@dataclass(frozen=True)
-class AudioSpec:
-    """One microphone: int16 PCM at ``sample_rate`` Hz with ``channels`` channels."""
-
-    sample_rate: int = 48_000
-    channels: int = 1
-    device: dict = field(default_factory=dict)  # name, index, host API, latency ...
-
-
-@dataclass(frozen=True)
-class CameraSpec:
-    """One RGB camera. ``encoding`` is "jpeg" (default, compact) or "raw" (lossless uint8)."""
-
-    width: int = 640
-    height: int = 480
-    fps: float = 30.0
-    encoding: str = "jpeg"
-    jpeg_quality: int = 90
-    device: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """Joint streams: observation state and commanded action, one row per control frame."""
-
-    joint_names: tuple = ()
-    state_units: str = "deg"
-    action_names: tuple | None = None  # defaults to joint_names
-    action_units: str | None = None  # defaults to state_units
-
-
-def _utc_now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
-
-
-def _library_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return f"miccheck {version('miccheck')}"
-    except Exception:  # not installed as a distribution (source checkout)
-        return "miccheck (source)"
 
 
 def encode_jpeg(image_rgb: np.ndarray, quality: int = 90) -> bytes:
@@ -242,81 +198,10 @@ class EpisodeWriter:
     # ------------------------------------------------------------------ layout
     def _create_layout(self, task: str, robot_type: str, control_rate_hz: float) -> None:
         f = self._file = h5py.File(self.partial_path, "w", locking=False)
-        a = f.attrs
-        a["schema"] = schema.SCHEMA_NAME
-        a["schema_version"] = schema.SCHEMA_VERSION
-        a["episode_id"] = self.episode_id
-        a["created_utc"] = _utc_now()
-        a["robot_type"] = robot_type
-        a["control_rate_hz"] = float(control_rate_hz)
-        a["task"] = task
-        a["labels"] = json.dumps(self.labels, sort_keys=True)
-        a["notes"] = self.notes
-        a["complete"] = False
-        a["recovered"] = False
-        a["writer"] = _library_version()
-
-        audio = f.create_group("audio")
-        for name, spec in self._audio.items():
-            if spec.channels < 1 or spec.sample_rate <= 0:
-                raise WriterError(self.partial_path, f"audio/{name}", "sample_rate and channels must be positive")
-            g = audio.create_group(name)
-            # ~0.1 s chunks: small enough for cheap random access, large enough for throughput.
-            chunk = max(1024, spec.sample_rate // 10)
-            g.create_dataset("pcm", shape=(0, spec.channels), maxshape=(None, spec.channels),
-                             dtype="<i2", chunks=(chunk, spec.channels), fletcher32=True)
-            g.create_dataset("blocks", shape=(0,), maxshape=(None,), dtype=schema.BLOCK_DTYPE, chunks=(1024,), fletcher32=True)
-            g.attrs[schema.SAMPLE_RATE] = int(spec.sample_rate)
-            g.attrs[schema.CHANNELS] = int(spec.channels)
-            g.attrs[schema.DEVICE] = json.dumps(spec.device, sort_keys=True, default=str)
-
-        cams = f.create_group("cameras")
-        for name, spec in self._cameras.items():
-            if spec.encoding not in schema.CAMERA_ENCODINGS:
-                raise WriterError(self.partial_path, f"cameras/{name}", f"unknown encoding {spec.encoding!r}")
-            g = cams.create_group(name)
-            if spec.encoding == "jpeg":
-                g.create_dataset("frames", shape=(0,), maxshape=(None,), dtype=h5py.vlen_dtype(np.uint8), chunks=(64,))
-            else:
-                g.create_dataset("frames", shape=(0, spec.height, spec.width, 3),
-                                 maxshape=(None, spec.height, spec.width, 3), dtype="u1",
-                                 chunks=(1, spec.height, spec.width, 3))
-            g.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(1024,), fletcher32=True)
-            checksums.create_crc_dataset(g)  # CRC-32 of each frame's stored bytes (schema 1.2)
-            g.attrs[schema.WIDTH] = int(spec.width)
-            g.attrs[schema.HEIGHT] = int(spec.height)
-            g.attrs[schema.FPS] = float(spec.fps)
-            g.attrs[schema.ENCODING] = spec.encoding
-            g.attrs[schema.PIXEL_FORMAT] = schema.PIXEL_FORMAT_RGB24
-            g.attrs[schema.JPEG_QUALITY] = int(spec.jpeg_quality)
-            g.attrs[schema.DEVICE] = json.dumps(spec.device, sort_keys=True, default=str)
-
-        if self._robot is not None:
-            r = self._robot
-            names = tuple(r.joint_names)
-            action_names = tuple(r.action_names) if r.action_names is not None else names
-            if not names:
-                raise WriterError(self.partial_path, "robot", "joint_names must not be empty")
-            g = f.create_group("robot")
-            g.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(1024,), fletcher32=True)
-            g.create_dataset("state", shape=(0, len(names)), maxshape=(None, len(names)), dtype="<f4",
-                             chunks=(1024, len(names)), fletcher32=True)
-            g.create_dataset("action", shape=(0, len(action_names)), maxshape=(None, len(action_names)),
-                             dtype="<f4", chunks=(1024, len(action_names)), fletcher32=True)
-            g.attrs[schema.JOINT_NAMES] = json.dumps(list(names))
-            g.attrs[schema.ACTION_NAMES] = json.dumps(list(action_names))
-            g.attrs[schema.STATE_UNITS] = r.state_units
-            g.attrs[schema.ACTION_UNITS] = r.action_units or r.state_units
-            self._robot_dims = (len(names), len(action_names))
-
-        ev = f.create_group("events")
-        str_dt = h5py.string_dtype("utf-8")
-        ev.create_dataset("time_ns", shape=(0,), maxshape=(None,), dtype="<i8", chunks=(256,), fletcher32=True)
-        ev.create_dataset("kind", shape=(0,), maxshape=(None,), dtype=str_dt, chunks=(256,))
-        ev.create_dataset("data", shape=(0,), maxshape=(None,), dtype=str_dt, chunks=(256,))
-        checksums.create_crc_dataset(ev)  # CRC-32 of each event row (schema 1.2)
-        for path in checksums.stream_groups(f):
-            checksums.seal_attrs(f[path])
+        self._robot_dims = layout.create_layout(
+            f, self.partial_path, episode_id=self.episode_id, labels=self.labels, notes=self.notes, task=task,
+            robot_type=robot_type, control_rate_hz=control_rate_hz, audio=self._audio, cameras=self._cameras,
+            robot=self._robot)
         self._sync_to_disk()
 
     # ----------------------------------------------------------------- appends

@@ -43,9 +43,9 @@ import numpy as np
 from .. import schema
 from ..dataset import Dataset
 from ..errors import DatasetError, MicCheckError
+from ..layout import library_version
 from ..reader import EpisodeReader
 from ..text import markdown_text as md
-from ..writer import _library_version
 from ._common import (
     CARD_NAME, DATA_DIR, EPISODES_CONFIG, EXPORT_FORMAT, EXPORT_FORMAT_VERSION, FRAMES_CONFIG, MARKER_NAME, SPLIT,
     attrs_to_json, camera_config, encode_audio, hf_list as List, schema_tag, sha256_file, staged_folder,
@@ -546,7 +546,7 @@ def export_hf(dataset, out: str | Path, *, license: str = "cc-by-4.0", pretty_na
                             "splits": ds.manifest["splits"], "stats": ds.manifest["stats"]},
                 "episodes": len(readers), "cameras": cameras, "has_robot": any_robot,
                 "configs": {name: {"rows": sum(f["rows"] for f in files[name]), "files": files[name]} for name in feats},
-                "writer": _library_version(),
+                "writer": library_version(),
             }
             (root / CARD_NAME).write_text(_card(ds, meta, feats, {k: meta["configs"][k]["rows"] for k in feats},
                                                 license, pretty_name))
