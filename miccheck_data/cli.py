@@ -71,15 +71,16 @@ def cmd_info(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .validate import errors, rate_warnings, validate_path
+    from .validate import errors, validate_path
 
     if not Path(args.path).exists():  # nothing to give a verdict on: a failure (2), not "problems found" (1)
         raise MicCheckError(args.path, None, "no such file or folder")
     from .text import printable
 
-    problems = validate_path(args.path, decode_frames=not args.quick)
-    valid = not errors(problems)  # notes (e.g. "no checksums in this schema version") are not damage
-    warnings = rate_warnings(args.path)  # not problems: the exit status ignores them
+    found = validate_path(args.path, decode_frames=not args.quick, degraded=True)
+    valid = not errors(found)  # notes (e.g. "no checksums in this schema version") are not damage
+    warnings = [p for p in found if p.level == "warning"]  # degraded streams: the exit status ignores them
+    problems = [p for p in found if p.level != "warning"]
     if args.json:
         _print_json({"path": args.path, "valid": valid, "problems": [p.to_json() for p in problems],
                      "warnings": [w.to_json() for w in warnings]})
@@ -87,7 +88,7 @@ def cmd_validate(args) -> int:
         for p in problems:
             print(printable(p))  # a file or label named "x\nmiccheck: valid" must not forge a line
         for w in warnings:
-            print(f"warning: {printable(w)}")
+            print(printable(w))  # "warning: <file>: <stream>: degraded recording: ..."
         if valid:
             print(f"{args.path}: valid")
     return 0 if valid else 1

@@ -3,7 +3,9 @@
 ``validate_episode`` never raises for bad input: it returns ``Problem`` rows
 naming file, field and problem, so ``miccheck validate`` can list them all.
 A row whose ``level`` is ``"note"`` is not damage (e.g. a schema 1.0/1.1 file has no
-checksums, so its frames, events and attributes cannot be verified).
+checksums, so its frames, events and attributes cannot be verified); nor is a ``"warning"``: with
+``degraded=True``, an intact episode whose streams delivered well below their nominal rate
+(``rates.py``), judged from the file already open.
 """
 from __future__ import annotations
 
@@ -29,10 +31,11 @@ class Problem:
     file: str
     field: str
     problem: str
-    level: str = "error"  # "error": the file is damaged or breaks the schema; "note": information only
+    level: str = "error"  # "error": damaged or breaks the schema; "warning": a degraded stream; "note": information
 
     def __str__(self) -> str:
-        return f"{self.file}: {self.field}: " + ("note: " if self.level == "note" else "") + self.problem
+        text = f"{self.file}: {self.field}: " + ("note: " if self.level == "note" else "") + self.problem
+        return f"warning: {text}" if self.level == "warning" else text
 
     def to_json(self) -> dict:
         return {"file": self.file, "field": self.field, "problem": self.problem, "level": self.level}
@@ -50,6 +53,10 @@ class _Checker:
         self.version = (schema.SCHEMA_MAJOR, 0)  # the file's schema version, once _check_root read it
         self.checksummed = False  # schema >= 1.2: per-item checksums and attrs_crc32 are required
         self.heap = HeapMap()  # global heap collections found in the file (heapcheck.py)
+        # What the rate check needs, as the stream checks find it: stream -> (items, nominal Hz), and the
+        # (first, last) time of each non-empty stream.
+        self.counts: dict[str, tuple[int, float]] = {}
+        self.spans: list[tuple[int, int]] = []
 
     def add(self, field: str, problem: str, level: str = "error") -> None:
         self.problems.append(Problem(str(self.path), field, problem, level))
@@ -116,7 +123,9 @@ def _short(exc: Exception) -> str:
     return text[:160]
 
 
-def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Problem]:
+def validate_episode(path: str | Path, *, decode_frames: bool = True, degraded: bool = False) -> list[Problem]:
+    """Every problem of one episode file. ``degraded=True`` adds a ``"warning"`` row for each stream of an
+    undamaged episode that delivered below ``rates.DEGRADED_BELOW`` of its nominal rate."""
     path = Path(path)
     c = _Checker(path)
     if not path.exists():
@@ -153,6 +162,8 @@ def validate_episode(path: str | Path, *, decode_frames: bool = True) -> list[Pr
                 _check_robot(c, f)
             if "events" in f:
                 _check_events(c, f)
+            if degraded and not errors(c.problems):  # a damaged file gets its problems, not rate warnings
+                _warn_degraded(c, f)
     except Exception as exc:  # anything h5py throws on a damaged file
         c.add("file", f"damaged HDF5 structure ({_short(exc)})")
     return c.problems
@@ -249,6 +260,9 @@ def _check_audio(c: _Checker, f: h5py.File, g: str) -> None:
     if blocks.dtype.names is None or set(schema.BLOCK_DTYPE.names) - set(blocks.dtype.names):
         c.add(f"{g}/blocks", f"expected fields {schema.BLOCK_DTYPE.names}, found {blocks.dtype}")
         return
+    c.counts[g] = (len(pcm), float(sr))
+    if len(pcm) and len(blocks):
+        c.spans.append(tuple(int(x) for x in schema.sample_times_ns(blocks, sr, np.array([0, len(pcm) - 1]))))
     first = blocks["first_sample"].astype(np.int64)
     n = blocks["n_samples"].astype(np.int64)
     t = blocks["host_time_ns"].astype(np.int64)
@@ -287,6 +301,8 @@ def _check_camera(c: _Checker, f: h5py.File, g: str, decode: bool) -> None:
         return
     t = c.read(f, f"{g}/time_ns")
     c.times(f"{g}/time_ns", t)
+    if t is not None:
+        _count(c, g, t, grp.attrs.get(schema.FPS))
     if "frames" not in grp:
         c.add(f"{g}/frames", "missing")
         return
@@ -335,6 +351,8 @@ def _check_robot(c: _Checker, f: h5py.File) -> None:
         return
     t = c.read(f, "robot/time_ns")
     c.times("robot/time_ns", t)
+    if t is not None:
+        _count(c, "robot", t, f.attrs.get("control_rate_hz"))
     for key, dims in (("state", len(names)), ("action", len(action_names))):
         x = c.read(f, f"robot/{key}")
         if x is None:
@@ -377,19 +395,20 @@ def _check_events(c: _Checker, f: h5py.File) -> None:
             c.add(f"events/data[{i}]", "not JSON")
 
 
-def validate_path(path: str | Path, *, decode_frames: bool = True) -> list[Problem]:
+def validate_path(path: str | Path, *, decode_frames: bool = True, degraded: bool = False) -> list[Problem]:
     """Validate an episode file or a whole dataset folder (manifest and every episode)."""
     path = Path(path)
     if path.is_dir():
-        return validate_dataset(path, decode_frames=decode_frames)
-    return validate_episode(path, decode_frames=decode_frames)
+        return validate_dataset(path, decode_frames=decode_frames, degraded=degraded)
+    return validate_episode(path, decode_frames=decode_frames, degraded=degraded)
 
 
-def validate_dataset(root: str | Path, *, decode_frames: bool = True) -> list[Problem]:
+def validate_dataset(root: str | Path, *, decode_frames: bool = True, degraded: bool = False) -> list[Problem]:
     """Every problem of a dataset folder: the manifest's types and shape (``manifest.manifest_problems``),
     entries whose file is missing, outside ``episodes/`` or a symlink, each listed file's own problems,
     entries that disagree with their file (id, labels, duration, recorded size and SHA-256), and
-    unlisted or unfinished files in ``episodes/``. Files are compared by resolved path."""
+    unlisted or unfinished files in ``episodes/``. Files are compared by resolved path. ``degraded``: as for
+    ``validate_episode``, for every listed episode."""
     from . import manifest as mf
     from .dataset import Dataset
     from .reader import EpisodeReader
@@ -424,12 +443,12 @@ def validate_dataset(root: str | Path, *, decode_frames: bool = True) -> list[Pr
         if not p.is_file():
             problems.append(Problem(str(p), "file", f"listed in the manifest as {e['episode_id']} but not a file"))
             continue
-        own = validate_episode(p, decode_frames=decode_frames)
+        own = validate_episode(p, decode_frames=decode_frames, degraded=degraded)
         problems += own
         typed = not mf.entry_field_problems(i, e)
         ep = None
         try:
-            if not own and typed:
+            if typed and all(q.level == "warning" for q in own):  # a degraded episode is intact
                 ep = EpisodeReader(p)
             expected = Dataset._entry_fields(ep, p) if ep is not None else None
             problems += [Problem(str(p), f"manifest {field}", problem)
@@ -448,28 +467,24 @@ def validate_dataset(root: str | Path, *, decode_frames: bool = True) -> list[Pr
     return problems
 
 
-def rate_warnings(path: str | Path) -> list[Problem]:
-    """Warnings (not problems) for degraded episodes, see :mod:`miccheck_data.rates`: an episode
-    file, or every listed episode of a dataset folder. Unreadable files give no warning (the
-    problems say why)."""
-    from .dataset import Dataset
-    from .rates import degraded_streams
-    from .reader import EpisodeReader
+def _count(c: _Checker, stream: str, t: np.ndarray, nominal_hz) -> None:
+    """Note a camera's or the robot's item count, nominal rate and time span for ``_warn_degraded``."""
+    try:
+        rate = float(nominal_hz or 0.0)
+    except (TypeError, ValueError):
+        rate = 0.0  # not a number: nothing to judge against (the reader refuses such a file anyway)
+    c.counts[stream] = (len(t), rate)
+    if len(t):
+        c.spans.append((int(t[0]), int(t[-1])))
 
-    path = Path(path)
-    if path.is_dir():
-        try:
-            ds = Dataset.open(path)
-            files = [ds.episode_path(e) for e in ds.entries]
-        except Exception:
-            return []
-    else:
-        files = [path]
-    out = []
-    for p in files:
-        try:
-            with EpisodeReader(p) as ep:
-                out += [Problem(str(p), d.stream, f"degraded recording: {d.describe()}") for d in degraded_streams(ep)]
-        except Exception:
-            continue
-    return out
+
+def _warn_degraded(c: _Checker, f: h5py.File) -> None:
+    """A warning per degraded stream, in the reader's order (robot, cameras, audio), over the episode's
+    time range (the earliest to the latest time of any stream, as ``EpisodeReader.duration_s``)."""
+    from .rates import check_rates
+
+    order = [k for k in c.counts if k == "robot"] + sorted(k for k in c.counts if k.startswith("cameras/")) \
+        + sorted(k for k in c.counts if k.startswith("audio/"))
+    duration_s = (max(hi for _, hi in c.spans) - min(lo for lo, _ in c.spans)) / 1e9 if c.spans else 0.0
+    for d in check_rates({k: c.counts[k] for k in order}, duration_s):
+        c.add(d.stream, f"degraded recording: {d.describe()}", level="warning")

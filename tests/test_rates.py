@@ -60,3 +60,38 @@ def test_thin_robot_and_camera_streams_are_flagged_by_info_and_validate(tmp_path
     warnings = [line for line in v.stdout.splitlines() if line.startswith("warning: ")]
     assert len(warnings) == 2 and "robot: degraded recording: 25 control rows" in warnings[0]
     assert v.stdout.strip().endswith("valid")
+
+
+def test_validate_warns_degraded_streams_from_the_open_file(tmp_path):
+    """``validate_episode(degraded=True)`` finds the same degraded streams as the reader's ``degraded_streams``
+    (robot, camera and a microphone that lost half its blocks, each flagged as a gap), as warnings that are
+    not damage; by default, and for a damaged file, there are none."""
+    from miccheck_data import BLOCK_GAP
+    from miccheck_data.validate import errors, validate_episode
+
+    p = tmp_path / "thin.h5"
+    with EpisodeWriter(p, control_rate_hz=50.0, audio={"mic": AudioSpec(8_000, 1)},
+                       cameras={"cam": CameraSpec(16, 8, 10.0, encoding="raw")},
+                       robot=RobotSpec(joint_names=("a",))) as w:
+        for i in range(50):
+            if i % 2 == 0:
+                w.append_audio("mic", np.zeros((800, 1), np.int16), T0 + i * 100_000_000, BLOCK_GAP if i else 0)
+            if i % 3 == 0:
+                w.append_frame("cam", np.zeros((8, 16, 3), np.uint8), T0 + i * 100_000_000)
+        for k in range(250):
+            if k % 10 == 0:
+                w.append_robot(T0 + k * 20_000_000, [k], [k])
+    with EpisodeReader(p) as ep:
+        expected = [(d.stream, f"degraded recording: {d.describe()}") for d in degraded_streams(ep)]
+    assert [s for s, _ in expected] == ["robot", "cameras/cam", "audio/mic"]
+    found = validate_episode(p, degraded=True)
+    assert [(q.field, q.problem) for q in found] == expected
+    assert {q.level for q in found} == {"warning"} and not errors(found)
+    assert str(found[0]).startswith(f"warning: {p}: robot: degraded recording: ")
+    assert validate_episode(p) == []
+    import h5py
+
+    with h5py.File(p, "r+") as f:
+        f["robot"].attrs["joint_names"] = "not json"
+    found = validate_episode(p, degraded=True)
+    assert found and all(q.level == "error" for q in found), found
