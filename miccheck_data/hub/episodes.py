@@ -24,6 +24,8 @@ by ``episode_index``: audio and events from ``episodes``, joints from ``frames``
 camera configs (else from ``frames``). Samples decode exactly as from the episode files: JPEG with the
 same OpenCV decoder, audio from FLAC (lossless).
 
+The streams are in ``streams.py``, the lazy loaders behind them in ``loaders.py``.
+
 ``iter_hub_episodes`` yields one ``HubEpisode`` per row of ``load_dataset(folder, "episodes",
 streaming=True)``; the streaming view ``miccheck_data.views.stream_audio_windows`` stands on it. The views
 stand above these adapters: nothing here imports ``miccheck_data.views``.
@@ -37,10 +39,14 @@ import numpy as np
 
 from .. import schema
 from ..errors import DatasetError, EpisodeFormatError
-from ..reader import Event, decode_jpeg, episode_time_range_ns
-from ._common import EPISODES_CONFIG, FRAMES_CONFIG, SPLIT, attrs_from_json, decode_audio
+from ..reader import Event, episode_time_range_ns
+from ._common import EPISODES_CONFIG, FRAMES_CONFIG, SPLIT, attrs_from_json
+from .loaders import (_ConfigCamera, _EmptyCamera, _EmptyRobot, _FlacAudio, _FramesAudio, _FramesCamera, _FramesRobot,
+                      _arrow, _list_lengths, _np, _rate, _rows)
+from .streams import HubAudioStream, HubCameraStream, HubRobotStream
 
-__all__ = ["HubEpisode", "HubEpisodes", "hub_episodes", "is_hub_source", "iter_hub_episodes"]
+__all__ = ["HubAudioStream", "HubCameraStream", "HubEpisode", "HubEpisodes", "HubRobotStream", "hub_episodes",
+           "is_hub_source", "iter_hub_episodes"]
 
 
 def _is_hf(obj) -> bool:
@@ -75,186 +81,6 @@ def _kind(ds) -> str:
         return "camera"
     raise DatasetError(None, "columns", "not a config of a MicCheck export (expected the episodes, frames or "
                                         f"<camera>_frames config; found columns {sorted(cols)[:8]})")
-
-
-def _arrow(ds):
-    """The dataset formatted as Arrow (no image or audio decoding, dtypes kept); formatting once is ~100x
-    cheaper than formatting per access."""
-    return ds if (getattr(ds, "format", None) or {}).get("type") == "arrow" else ds.with_format("arrow")
-
-
-def _rows(ds, lo: int, hi: int):
-    """Rows ``[lo, hi)`` as an Arrow table."""
-    return _arrow(ds)[lo:hi]
-
-
-def _np(col, dtype=None) -> np.ndarray:
-    arr = col.combine_chunks() if hasattr(col, "combine_chunks") else col
-    out = arr.to_numpy(zero_copy_only=False)
-    return out if dtype is None else np.asarray(out, dtype=dtype)
-
-
-def _list2d(col, dtype) -> np.ndarray:
-    arr = col.combine_chunks() if hasattr(col, "combine_chunks") else col
-    values = np.asarray(arr.flatten().to_numpy(zero_copy_only=False), dtype=dtype)
-    return values.reshape(len(arr), -1) if len(arr) else values.reshape(0, 0)
-
-
-# ------------------------------------------------------------------------------------------ streams
-class HubAudioStream:
-    """One microphone: the ``AudioStream`` interface over decoded samples and a block table or frame index."""
-
-    def __init__(self, episode: "HubEpisode", name: str, sample_rate: int, channels: int, n_samples: int,
-                 loader, *, blocks: np.ndarray | None = None, frame_times=None, frame_samples=None, device=None):
-        self._episode = episode
-        self.name = name
-        self.sample_rate = int(sample_rate)
-        self.channels = int(channels)
-        self.n_samples = int(n_samples)
-        self.device = device or {}
-        self._loader = loader
-        self._pcm = None
-        self._blocks = blocks
-        self._ft = None if frame_times is None else np.asarray(frame_times, np.int64)
-        self._fs = None if frame_samples is None else np.asarray(frame_samples, np.int64)
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_pcm"] = None  # decoded again in each worker
-        return state
-
-    def _samples(self) -> np.ndarray:
-        if self._pcm is None:
-            pcm = self._loader()
-            if pcm.shape != (self.n_samples, self.channels):
-                raise EpisodeFormatError(self._episode.path, f"audio/{self.name}",
-                                         f"decoded {pcm.shape}, expected ({self.n_samples}, {self.channels})")
-            self._pcm = pcm
-        return self._pcm
-
-    @property
-    def blocks(self) -> np.ndarray:
-        if self._blocks is not None:
-            return self._blocks
-        # Frames-only copy: one pseudo-block per control frame (plus the samples before the first).
-        starts = np.concatenate([[0], self._fs]) if len(self._fs) and self._fs[0] > 0 else self._fs
-        starts = np.unique(starts)
-        out = np.zeros(len(starts), dtype=schema.BLOCK_DTYPE)
-        out["first_sample"] = starts
-        out["host_time_ns"] = self.time_of(starts)
-        out["n_samples"] = np.diff(np.append(starts, self.n_samples))
-        return out
-
-    @property
-    def duration_s(self) -> float:
-        return self.n_samples / self.sample_rate
-
-    @property
-    def gaps(self) -> np.ndarray:
-        b = self.blocks
-        return b[(b["flags"] & (schema.BLOCK_OVERFLOW | schema.BLOCK_GAP)) != 0]
-
-    def read(self, start: int = 0, stop: int | None = None) -> np.ndarray:
-        stop = self.n_samples if stop is None else stop
-        n = max(0, stop - start)
-        lo, hi = max(0, start), min(self.n_samples, stop)
-        pcm = self._samples()
-        if lo == start and hi == stop:
-            return pcm[lo:hi].copy()
-        out = np.zeros((n, self.channels), dtype=np.int16)
-        if hi > lo:
-            out[lo - start: hi - start] = pcm[lo:hi]
-        return out
-
-    def time_of(self, index) -> np.ndarray:
-        if self._blocks is not None:
-            return schema.sample_times_ns(self._blocks, self.sample_rate, index)
-        i = np.asarray(index, dtype=np.int64)
-        g = np.searchsorted(self._fs, i, side="right") - 1
-        gc = np.clip(g, 0, len(self._fs) - 1)
-        offset = i - self._fs[gc]
-        after = self._ft[gc] + (offset * 1_000_000_000) // self.sample_rate
-        before = self._ft[0] - ((-offset) * 1_000_000_000 + self.sample_rate - 1) // self.sample_rate
-        return np.where(g < 0, before, after)
-
-    def index_at(self, t_ns) -> np.ndarray:
-        if self._blocks is not None:
-            return schema.samples_before_ns(self._blocks, self.sample_rate, t_ns)
-        t = np.asarray(t_ns, dtype=np.int64)
-        sr = self.sample_rate
-        f = np.searchsorted(self._ft, t, side="right") - 1
-        fc = np.clip(f, 0, len(self._ft) - 1)
-        nxt = np.append(self._fs[1:], self.n_samples)[fc]
-        dt = t - self._ft[fc]
-        inside = np.clip(self._fs[fc] + (-((-dt * sr) // 1_000_000_000)), self._fs[fc], nxt)
-        before = np.clip(self._fs[0] - ((self._ft[0] - t) * sr) // 1_000_000_000, 0, self._fs[0])
-        return np.where(f < 0, before, inside)
-
-    def slice_time(self, t0_ns: int, t1_ns: int) -> np.ndarray:
-        return self.read(int(self.index_at(t0_ns)), int(self.index_at(t1_ns)))
-
-    def window_ending_at(self, t_ns: int, n_samples: int) -> np.ndarray:
-        end = int(self.index_at(t_ns))
-        return self.read(end - n_samples, end)
-
-
-class HubCameraStream:
-    """One camera: ``time_ns`` per frame, ``frame(i)`` decoded to RGB uint8 like ``CameraStream``."""
-
-    def __init__(self, episode: "HubEpisode", name: str, time_ns: np.ndarray, payload, *, width=None, height=None,
-                 fps=0.0, encoding="jpeg"):
-        self._episode = episode
-        self.name = name
-        self.time_ns = np.asarray(time_ns, np.int64)
-        self._payload = payload  # i -> stored bytes
-        self.fps = float(fps or 0.0)
-        self.encoding = encoding
-        if (width is None or height is None) and len(self.time_ns):
-            h, w = self.frame(0).shape[:2]
-            width, height = w, h
-        self.width, self.height = int(width or 0), int(height or 0)
-
-    def __len__(self) -> int:
-        return len(self.time_ns)
-
-    def frame_bytes(self, i: int) -> bytes:
-        if self.encoding != "jpeg":
-            raise EpisodeFormatError(self._episode.path, f"cameras/{self.name}/frames", "raw camera has no JPEG bytes")
-        return self._payload(i)
-
-    def frame(self, i: int) -> np.ndarray:
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"{self._episode.path}: cameras/{self.name}: frame {i} of {len(self)}")
-        try:
-            return decode_jpeg(self._payload(i % len(self)))  # OpenCV decodes the PNG of raw cameras too
-        except ValueError:
-            raise EpisodeFormatError(self._episode.path, f"cameras/{self.name}/frames[{i}]",
-                                     "image data does not decode") from None
-
-    def index_at(self, t_ns) -> np.ndarray:
-        return np.searchsorted(self.time_ns, t_ns, side="right") - 1
-
-
-class HubRobotStream:
-    def __init__(self, time_ns, state, action, *, joint_names=(), action_names=(), state_units="", action_units=""):
-        self.time_ns = np.asarray(time_ns, np.int64)
-        self._state = np.asarray(state, np.float32)
-        self._action = np.asarray(action, np.float32)
-        self.joint_names = list(joint_names)
-        self.action_names = list(action_names or joint_names)
-        self.state_units, self.action_units = state_units, action_units
-
-    def __len__(self) -> int:
-        return len(self.time_ns)
-
-    def state(self, start: int = 0, stop: int | None = None) -> np.ndarray:
-        return self._state[start: len(self) if stop is None else stop].copy()
-
-    def action(self, start: int = 0, stop: int | None = None) -> np.ndarray:
-        return self._action[start: len(self) if stop is None else stop].copy()
-
-    def index_at(self, t_ns) -> np.ndarray:
-        return np.searchsorted(self.time_ns, t_ns, side="right") - 1
 
 
 # ------------------------------------------------------------------------------------------ episode
@@ -417,125 +243,6 @@ class HubEpisode:
     def _attach_camera(self, cams, lo: int, hi: int, cam: str) -> None:
         info = (getattr(self, "_row_cameras", None) or {}).get(cam, {})
         self._camera_factories[cam] = _ConfigCamera(self, cams, lo, hi, cam, info)
-
-
-# Stream factories and loaders: small callables (not closures) so that episodes pickle into DataLoader
-# workers under any multiprocessing start method; ``datasets`` objects pickle by their cache files.
-class _FlacAudio:
-    def __init__(self, data, channels: int, n_samples: int, where: str):
-        self.data, self.channels, self.n_samples, self.where = data, channels, n_samples, where
-
-    def __call__(self) -> np.ndarray:
-        return decode_audio(self.data, self.channels, self.n_samples, where=self.where)
-
-
-class _FramesAudio:
-    """The first microphone rebuilt from the frames config's per-frame ``observation.audio`` (channels, n)."""
-
-    def __init__(self, frames, lo: int, hi: int, channels: int):
-        self.frames, self.lo, self.hi, self.channels = frames, lo, hi, channels
-
-    def __call__(self) -> np.ndarray:
-        col = _rows(self.frames, self.lo, self.hi).column("observation.audio").combine_chunks()
-        if self.channels == 1:
-            return np.asarray(col.flatten().flatten().to_numpy(zero_copy_only=False), np.int16)[:, None]
-        rows = col.to_pylist()
-        return np.concatenate([np.asarray(r, np.int16).T for r in rows]) if rows else np.zeros((0, self.channels), np.int16)
-
-
-class _FramesRobot:
-    def __init__(self, frames, lo: int, hi: int, info: dict):
-        self.frames, self.lo, self.hi, self.info = frames, lo, hi, info
-
-    def __call__(self) -> HubRobotStream:
-        tbl = _rows(self.frames, self.lo, self.hi).select(["time_ns", "observation.state", "action"])
-        i = self.info
-        return HubRobotStream(_np(tbl.column("time_ns"), np.int64), _list2d(tbl.column("observation.state"), np.float32),
-                              _list2d(tbl.column("action"), np.float32), joint_names=i.get("joint_names", ()),
-                              action_names=i.get("action_names", ()), state_units=i.get("state_units", ""),
-                              action_units=i.get("action_units", ""))
-
-
-class _EmptyRobot:
-    def __init__(self, info: dict):
-        self.info = info
-
-    def __call__(self) -> HubRobotStream:
-        i = self.info
-        return HubRobotStream([], np.zeros((0, len(i["joint_names"]))), np.zeros((0, len(i["action_names"]))),
-                              joint_names=i["joint_names"], action_names=i["action_names"],
-                              state_units=i.get("state_units", ""), action_units=i.get("action_units", ""))
-
-
-class _RowBytes:
-    """Stored image bytes of row ``rows[i]`` (or ``lo + i``) of an image column."""
-
-    def __init__(self, ds, column: str, lo: int = 0, rows: list | None = None):
-        self.ds, self.column, self.lo, self.rows = ds, column, lo, rows
-
-    def __call__(self, i: int) -> bytes:
-        r = self.rows[i] if self.rows is not None else self.lo + i
-        return _rows(self.ds, r, r + 1).column(self.column)[0].as_py()["bytes"]
-
-
-class _ConfigCamera:
-    """A camera from its ``<camera>_frames`` config: every frame."""
-
-    def __init__(self, episode, ds, lo: int, hi: int, cam: str, info: dict):
-        self.episode, self.ds, self.lo, self.hi, self.cam, self.info = episode, ds, lo, hi, cam, info
-
-    def __call__(self) -> HubCameraStream:
-        t = _np(_rows(self.ds, self.lo, self.hi).column("time_ns"), np.int64)
-        i = self.info
-        return HubCameraStream(self.episode, self.cam, t, _RowBytes(self.ds, "image", lo=self.lo), width=i.get("width"),
-                               height=i.get("height"), fps=i.get("fps", 0.0), encoding=i.get("encoding", "jpeg"))
-
-
-class _FramesCamera:
-    """A camera from the frames config's images: the captures some control frame uses, in capture order."""
-
-    def __init__(self, episode, frames, lo: int, hi: int, cam: str, info: dict):
-        self.episode, self.frames, self.lo, self.hi, self.cam, self.info = episode, frames, lo, hi, cam, info
-
-    def __call__(self) -> HubCameraStream:
-        c = self.cam
-        tbl = _rows(self.frames, self.lo, self.hi).select([f"camera.{c}.frame_index", f"camera.{c}.time_ns"])
-        first_row, times = {}, {}
-        for r, (k, t) in enumerate(zip(tbl.column(f"camera.{c}.frame_index").to_pylist(),
-                                       tbl.column(f"camera.{c}.time_ns").to_pylist())):
-            if k is not None and k not in first_row:
-                first_row[k], times[k] = r, t
-        order = sorted(first_row)
-        i = self.info
-        return HubCameraStream(self.episode, c, [times[k] for k in order],
-                               _RowBytes(self.frames, f"observation.images.{c}", rows=[self.lo + first_row[k] for k in order]),
-                               width=i.get("width"), height=i.get("height"), fps=i.get("fps", 0.0),
-                               encoding=i.get("encoding", "jpeg"))
-
-
-class _EmptyCamera:
-    def __init__(self, episode, cam: str):
-        self.episode, self.cam = episode, cam
-
-    def __call__(self) -> HubCameraStream:
-        return HubCameraStream(self.episode, self.cam, [], None, width=0, height=0)
-
-
-def _list_lengths(col, channels: int) -> np.ndarray:
-    """Samples per row of an ``observation.audio`` column (channels x n per row)."""
-    arr = col.combine_chunks() if hasattr(col, "combine_chunks") else col
-    inner = arr.flatten()
-    import pyarrow.compute as pc
-
-    lens = np.asarray(pc.list_value_length(inner).to_numpy(zero_copy_only=False), np.int64)
-    return lens.reshape(-1, channels)[:, 0] if len(lens) else lens
-
-
-def _rate(frames, lo, hi) -> float:
-    t = _np(_rows(frames, lo, hi).column("time_ns"), np.int64)
-    if len(t) < 2:
-        return 50.0
-    return float(round(1e9 / np.median(np.diff(t)), 6))
 
 
 # ------------------------------------------------------------------------------------------ sources
