@@ -101,14 +101,18 @@ def test_rollout_that_never_finishes_stops_at_max_seconds(tmp_path):
     assert validate_episode(ep.path) == []
 
 
-def test_simulated_episodes_run_faster_than_real_time(tmp_path):
+def test_simulated_episodes_never_wait_for_real_time(tmp_path, monkeypatch):
+    """The rig's clock advances with the simulation: nothing sleeps, so an episode runs as fast as the
+    computer allows (the speed itself is measured by benchmarks/bench_sim_rollout.py, not here)."""
+    def no_sleep(seconds):
+        raise AssertionError(f"a simulated episode slept {seconds} s of real time")
+
+    monkeypatch.setattr(time, "sleep", no_sleep)
     ds = Dataset.create(tmp_path / "ro")
-    t = time.monotonic()
     [r] = run_sound_sorting(ds, HoldPosition(), episodes_per_condition=1, seed=0, conditions=("has_screw",),
                             max_seconds=5.0)
-    wall = time.monotonic() - t
     assert r.duration_s == pytest.approx(5.0)
-    assert r.duration_s / wall > 3.0  # measured ~10x on a loaded 2-core machine; the issue asks >= 5x
+    assert len(ds.reader(0).robot) == 250
 
 
 def test_record_cli_sim_sound_sorting(tmp_path):
