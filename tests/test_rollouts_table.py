@@ -1,0 +1,91 @@
+"""The success table of recorded rollouts (miccheck_data.rollouts), on small hand-built datasets of real episodes."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import T0, write_episode
+from miccheck_data import Dataset
+from miccheck_data.rollouts import format_table, success_table, wilson
+
+
+def add_rollout(ds, condition, scene, *, outcome=None, success, grasp=True, landed=None, impacts=0, seed=0):
+    """One short real episode labelled like a recorded sound-sorting rollout."""
+    labels = {"task": "sound_sorting", "condition": condition, "scene": str(scene)}
+    if outcome is not None:
+        labels["outcome"] = outcome
+
+    def make(**kw):
+        wr = ds.new_episode(**kw)
+        if grasp:
+            wr.add_event(T0 + 10_000, "grasp")
+        for j in range(impacts):
+            wr.add_event(T0 + 20_000 + j, "rattle_impact", speed_m_s=0.3)
+        if landed is not None:
+            wr.add_event(T0 + 90_000, "cap_landed", where=landed, speed_m_s=0.5)
+        wr.success = success
+        return wr
+
+    write_episode(make, seconds=0.1, size=(8, 8), seed=seed, labels=labels)
+
+
+@pytest.fixture
+def rollouts(tmp_path):
+    ds = Dataset.create(tmp_path / "ro")
+    # scene 0: right under both; scene 1: has_screw right, no_screw wrong bin; scene 2: no_screw right,
+    # has_screw never grasped; scene 3 only under has_screw (no pair): dropped on the table.
+    add_rollout(ds, "has_screw", 0, outcome="left", success=True, impacts=3)
+    add_rollout(ds, "has_screw", 1, outcome="left", success=True)
+    add_rollout(ds, "has_screw", 2, outcome="none", success=False, grasp=False)
+    add_rollout(ds, "has_screw", 3, success=False, landed="table")  # no outcome label: from cap_landed
+    add_rollout(ds, "no_screw", 0, outcome="right", success=True)
+    add_rollout(ds, "no_screw", 1, outcome="left", success=False)
+    add_rollout(ds, "no_screw", 2, outcome="right", success=True)
+    return Dataset.open(tmp_path / "ro")
+
+
+def test_wilson_interval_matches_known_values():
+    assert wilson(0, 0) == (0.0, 1.0)
+    assert wilson(19, 20) == (0.764, 0.991)  # the benchmark's 0.95 [0.76, 0.99]
+    assert wilson(10, 20) == (0.299, 0.701)
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and 0.25 < hi < 0.35
+
+
+def test_table_counts_successes_failures_and_pairs(rollouts):
+    t = success_table(rollouts)
+    assert t["episodes"] == 7 and t["chance"] == 0.5 and list(t["conditions"]) == ["has_screw", "no_screw"]
+    hs, ns = t["conditions"]["has_screw"], t["conditions"]["no_screw"]
+    assert (hs["episodes"], hs["successes"], hs["grasp_missed"], hs["wrong_bin"], hs["dropped"]) == (4, 2, 1, 0, 1)
+    assert (ns["episodes"], ns["successes"], ns["grasp_missed"], ns["wrong_bin"], ns["dropped"]) == (3, 2, 0, 1, 0)
+    assert hs["ci95"] == list(wilson(2, 4)) and hs["success_rate"] == 0.5
+    assert t["overall"]["successes"] == 4 and t["overall"]["episodes"] == 7
+    sp = t["scene_pairs"]
+    assert (sp["pairs"], sp["all"], sp["none"]) == (3, 1, 0)
+    assert sp["only"] == {"has_screw": 1, "no_screw": 1}
+    assert [s["scene"] for s in sp["scenes"]] == ["0", "1", "2", "3"]
+    assert sp["scenes"][3] == {"scene": "3", "has_screw": "table", "no_screw": None, "successes": 0}
+    d = {(r["condition"], r["scene"]): r for r in t["details"]}
+    assert d["has_screw", "0"]["impacts"] == 3 and d["has_screw", "2"]["grasped"] is False
+    assert d["has_screw", "3"]["outcome"] == "table" and d["no_screw", "1"]["failure"] == "wrong_bin"
+    json.dumps(t)  # the JSON form is JSON
+
+
+def test_table_of_chosen_episodes_and_text_form(rollouts):
+    ids = [e["episode_id"] for e in rollouts.select(condition="no_screw")]
+    t = success_table(rollouts.root, episode_ids=ids)
+    assert list(t["conditions"]) == ["no_screw"] and t["episodes"] == 3 and t["scene_pairs"]["pairs"] == 0
+    text = format_table(success_table(rollouts))
+    lines = text.splitlines()
+    assert any(line.split()[:2] == ["has_screw", "0.50"] and "2/4" in line for line in lines), text
+    assert any(line.split()[:2] == ["no_screw", "0.67"] for line in lines), text
+    assert "right under both 1" in text and "chance" in text
+
+
+def test_recorded_rollouts_open_in_info(rollouts):
+    out = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "info", str(rollouts.root)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "label condition: has_screw x4, no_screw x3" in out.stdout, out.stdout + out.stderr
