@@ -5,7 +5,8 @@ A rollout is an episode like any other; what this module reads of each one:
 * labels ``condition`` (e.g. ``has_screw`` / ``no_screw``), ``scene`` (the scene's index ``i``: the same
   index under two conditions is the same scene, seed ``(seed, i)``) and ``outcome`` (where it ended:
   ``left`` / ``right`` for a bin, anything else, e.g. ``table`` / ``floor`` / ``none``, for no bin);
-* the episode's ``success`` attribute (the cap rests in the bin its condition asks for);
+* the episode's ``success`` attribute (the cap rests in the bin its condition asks for; an episode without
+  one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
 * events ``grasp`` (the jaws closed on the cap; none: a grasp failure), ``cap_landed`` (its ``where``
   stands in for a missing ``outcome`` label) and ``rattle_impact`` (screw impacts, counted).
 
@@ -55,10 +56,10 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
         landed = [e.data.get("where") for e in events if e.kind == "cap_landed"]
         outcome = str(landed[-1]) if landed and landed[-1] else "none"
     decisions = [e.data.get("bin") for e in events if e.kind == "decision"]
-    success = bool(ep.success)
+    success = None if ep.success is None else bool(ep.success)
     grasped = "grasp" in kinds
     failure = None
-    if not success:
+    if success is False:
         failure = "grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"
     return {"episode_id": ep.episode_id, "condition": labels.get("condition", ""),
             "scene": labels.get("scene", NO_SCENE), "outcome": outcome, "success": success, "grasped": grasped,
@@ -72,10 +73,11 @@ def _scene_key(scene: str):
 
 
 def _counts(rows: list[dict]) -> dict:
-    n, k = len(rows), sum(r["success"] for r in rows)
+    judged = [r for r in rows if r["success"] is not None]
+    n, k = len(judged), sum(r["success"] for r in judged)
     failures = {f: sum(r["failure"] == f for r in rows) for f in ("grasp_missed", "wrong_bin", "dropped")}
-    return {"episodes": n, "successes": k, "success_rate": round(k / n, 4) if n else float("nan"),
-            "ci95": list(wilson(k, n)), **failures}
+    return {"episodes": n, "successes": k, "success_rate": round(k / n, 4) if n else None,
+            "ci95": list(wilson(k, n)), **failures, "unjudged": len(rows) - n}
 
 
 def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
@@ -83,8 +85,8 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     the episodes ``episode_ids``. JSON-able::
 
         {"dataset": str, "episodes": int, "chance": 0.5, "bins": ["left", "right"],
-         "conditions": {cond: {"episodes", "successes", "success_rate", "ci95": [lo, hi],
-                               "grasp_missed", "wrong_bin", "dropped"}},
+         "conditions": {cond: {"episodes" (judged), "successes", "success_rate" (None: none judged),
+                               "ci95": [lo, hi], "grasp_missed", "wrong_bin", "dropped", "unjudged"}},
          "overall": {same keys},
          "scene_pairs": {"conditions": [c1, c2, ...], "pairs": int (scenes recorded under every condition),
                          "all": int (pairs right under every condition), "none": int,
@@ -112,10 +114,10 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     for scene in sorted(by_scene, key=_scene_key):
         per = by_scene[scene]
         scenes.append({"scene": scene, **{c: per[c]["outcome"] if c in per else None for c in conditions},
-                       "successes": sum(per[c]["success"] for c in per)})
-        if len(conditions) > 1 and all(c in per for c in conditions):
+                       "successes": sum(bool(per[c]["success"]) for c in per)})
+        if len(conditions) > 1 and all(c in per and per[c]["success"] is not None for c in conditions):
             paired.append(per)
-    only = {c: sum(p[c]["success"] and not any(p[o]["success"] for o in conditions if o != c) for p in paired)
+    only = {c: sum(bool(p[c]["success"]) and not any(p[o]["success"] for o in conditions if o != c) for p in paired)
             for c in conditions}
     return {
         "dataset": str(ds.root), "episodes": len(rows), "chance": round(1 / len(bins), 4), "bins": list(bins),
@@ -132,14 +134,15 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
 def format_table(table: dict) -> str:
     """The text form of :func:`success_table`: one line per condition, the overall line, the scene pairs."""
     def line(name: str, c: dict) -> str:
-        rate = "  -  " if not c["episodes"] else f"{c['success_rate']:.2f}"
+        rate = "  - " if not c["episodes"] else f"{c['success_rate']:.2f}"
         return (f"  {name:<10s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] {c['successes']:>3d}/{c['episodes']:<3d}"
-                f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {table['chance']:.2f}")
+                f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {table['chance']:.2f}"
+                + (f"   ({c['unjudged']} not judged)" if c["unjudged"] else ""))
 
     out = [f"{table['episodes']} rollouts in {table['dataset']}",
            f"  {'condition':<10s} {'rate':<4s} {'95% Wilson':<12s} {'k/n':>7s} {'missed':>7s} {'wrong bin':>9s} "
            f"{'dropped':>7s}   chance"]
-    out += [line(c, v) for c, v in table["conditions"].items()]
+    out += [line(c or "-", v) for c, v in table["conditions"].items()]
     out.append(line("overall", table["overall"]))
     sp = table["scene_pairs"]
     if sp["pairs"]:

@@ -1,4 +1,5 @@
-"""Model subcommands of ``miccheck``: train, eval, classify, demo."""
+"""Model subcommands of ``miccheck``: train, eval, classify, demo (``rollout`` is the recorders'; it finds
+the policy through the ``miccheck.policies`` entry points)."""
 from __future__ import annotations
 
 import time
@@ -103,33 +104,6 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def _cmd_rollout(args) -> int:
-    from .act.rollout import cmd_rollout
-
-    return cmd_rollout(args)
-
-
-def register_rollout(sub) -> None:
-    p = sub.add_parser("rollout", help="run a trained ACT policy on the follower arm and record it")
-    p.add_argument("run", help="ACT run folder")
-    p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
-    p.add_argument("--episodes", type=positive(int), default=1)
-    p.add_argument("--seconds", type=positive(float), default=10.0)
-    p.add_argument("--rate", type=positive(float), default=None, help="control rate in Hz (default: the policy's)")
-    p.add_argument("--reset-seconds", type=non_negative(float), default=1.0)
-    p.add_argument("--condition", default="", help="label stored with each rollout")
-    p.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
-                   help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
-    p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`)")
-    p.add_argument("--mic-name", default=None)
-    p.add_argument("--sim", action="store_true", help="use the simulated stand-ins")
-    p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd_rollout)
-
-
 def add_train_act_arguments(a) -> None:
     """The arguments of ``miccheck train act`` (also the torchrun entry's, ``act/train.py``)."""
     from .act.presets import DEFAULT_PRESET, PRESETS
@@ -227,8 +201,6 @@ def register(sub) -> None:
     p.add_argument("file", type=Path)
     p.add_argument("--hop", type=positive(float), default=None, help="hop between windows in seconds (default: window length)")
     p.set_defaults(func=cmd_classify)
-
-    register_rollout(sub)
 
     from .hub import register as register_hub
 

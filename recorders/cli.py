@@ -1,4 +1,4 @@
-"""Recording subcommands of ``miccheck`` (devices, calibrate, record).
+"""Recording subcommands of ``miccheck`` (devices, calibrate, record; rollout in ``recorders/rollout.py``).
 
 Loaded through the ``miccheck.commands`` entry point; handlers import the
 heavy modules (OpenCV, PortAudio, h5py) only when they run.
@@ -88,6 +88,10 @@ def register(sub) -> None:
                    help="inject a flash frame + click every S seconds (--sim alignment checks)")
     s.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_record)
+
+    from .rollout import register as register_rollout
+
+    register_rollout(sub)
 
 
 def _unavailable(name: str, reason: str) -> int:

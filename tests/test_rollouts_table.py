@@ -89,3 +89,14 @@ def test_recorded_rollouts_open_in_info(rollouts):
     out = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "info", str(rollouts.root)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "label condition: has_screw x4, no_screw x3" in out.stdout, out.stdout + out.stderr
+
+
+def test_rollouts_nobody_judged_are_counted_apart(tmp_path):
+    ds = Dataset.create(tmp_path / "arm")
+    add_rollout(ds, "", 0, success=None, grasp=False)  # an arm rollout: no success attribute, no scene pairs
+    add_rollout(ds, "", 1, success=True)
+    t = success_table(ds.root)
+    c = t["conditions"][""]
+    assert (c["episodes"], c["successes"], c["unjudged"], c["grasp_missed"]) == (1, 1, 1, 0)
+    assert t["details"][0]["success"] is None and t["details"][0]["failure"] is None
+    assert "(1 not judged)" in format_table(t)

@@ -1,10 +1,26 @@
-"""Run a trained ACT policy on the follower arm at the control rate and record the rollout.
+"""A trained ACT policy as an action source of the recording session (entry point ``miccheck.policies: act``).
 
-The recording session of ``recorders`` takes its actions from a *source*; this
-module provides one backed by a policy, so ``recorders`` never imports models.
-The same code drives the real arm and the simulated stand-ins (``--sim``).
+``recorders`` records a rollout (``miccheck rollout RUN OUT``, on the arm or on a simulated rig) by asking
+the entry-point group ``miccheck.policies`` for an action source; this module is the ACT one, so neither
+``recorders`` nor ``miccheck_models`` imports the other. The protocol::
+
+    load_action_source(run, *, n_action_steps=None, temporal_ensemble=None, mic=None, camera_map=None,
+                       threads=None) -> PolicyActionSource | None   (None: the folder is not an ACT run)
+
+    source.next_action(observation) -> float32 (joints,) or None    (None: hold, no fresh state or image yet)
+    source.reset()                                                   (call at each episode start)
+    source.control_rate_hz, source.audio_rate, source.image_size, source.cameras, source.audio_s, source.task
+    source.describe() -> dict                                        (JSON: what ran, for labels and results)
+    source.calls, source.mean_step_ms                                (actions chosen, mean inference time)
+
+``observation`` is :class:`recorders.sources.Observation` (duck-typed here): ``state``, ``frames`` (name ->
+frame with ``.rgb``), ``audio(name, seconds)`` (newest samples, int16 (n, channels)) and ``elapsed_s``.
 """
 from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
 
 import numpy as np
 
@@ -15,87 +31,104 @@ from .runtime import ObservationEncoder
 class PolicyActionSource:
     """``next_action(observation)`` from an ACTPolicy: camera frames + follower state + recent pin-mic audio.
 
-    ``camera_map`` maps the policy's camera names to the rig's (default: same names, or the rig's only
-    camera). The policy's action queue is reset whenever a new episode starts.
+    Fed exactly as training fed the policy (``ObservationEncoder``): the run's cameras resized to its image
+    size, the joint state (with velocities when the run uses them), and the newest ``audio_window_s`` of
+    microphone samples *of this episode*, zero-padded at the start (samples older than the episode start
+    are cut off by ``elapsed_s``). ``camera_map`` maps the policy's camera names to the rig's (default:
+    same names, or the rig's only camera). Policy and encoder are reset by :meth:`reset`, and also whenever
+    ``elapsed_s`` goes back (a new episode on a session that has no reset hook).
     """
 
-    def __init__(self, policy: ACTPolicy, *, camera_map: dict | None = None, mic: str | None = None):
+    def __init__(self, policy: ACTPolicy, *, camera_map: dict | None = None, mic: str | None = None,
+                 run: str | Path | None = None):
         self.policy = policy
         self.encoder = ObservationEncoder(policy)
         self.camera_map = dict(camera_map or {})
         self.mic = mic
+        self.run = None if run is None else str(run)
+        config = policy.config
+        self.control_rate_hz = float(config.control_rate_hz)
+        self.audio_rate = int(self.encoder.sample_rate) if self.encoder.use_audio else None
+        self.image_size = tuple(self.encoder.image_size)
+        self.cameras = tuple(self.encoder.cameras)
+        self.audio_s = self.encoder.n_samples / self.encoder.sample_rate if self.encoder.use_audio else 0.0
+        self.task = f"rollout:{'vision+audio' if config.use_audio else 'vision'}"
         self._last_elapsed = None
         self.calls = 0
+        self._seconds = 0.0
+
+    @property
+    def mean_step_ms(self) -> float:
+        return round(1000 * self._seconds / self.calls, 3) if self.calls else 0.0
+
+    def describe(self) -> dict:
+        c = self.policy.config
+        return {"policy": "act", "run": self.run, "use_audio": bool(c.use_audio), "cameras": list(self.cameras),
+                "image_size": list(self.image_size), "control_rate_hz": self.control_rate_hz,
+                "audio_rate": self.audio_rate, "audio_window_s": c.audio_window_s,
+                "n_action_steps": c.n_action_steps, "temporal_ensemble_coeff": c.temporal_ensemble_coeff}
+
+    def reset(self) -> None:
+        """Start of an episode: forget queued actions and the previous state."""
+        self.policy.reset()
+        self.encoder.reset()
+        self._last_elapsed = None
+
+    def _episode_audio(self, observation) -> np.ndarray:
+        audio = np.asarray(observation.audio(self.mic, self.audio_s))
+        if audio.ndim == 1:
+            audio = audio[:, None]
+        since_start = int(round(max(observation.elapsed_s, 0.0) * self.encoder.sample_rate))
+        return audio[len(audio) - min(len(audio), since_start):]
 
     def next_action(self, observation) -> np.ndarray | None:
         if observation.state is None:
             return None  # no fresh joint reading: hold rather than act on a stale state
-        if self._last_elapsed is None or observation.elapsed_s < self._last_elapsed:
-            self.policy.reset()
-            self.encoder.reset()
-        self._last_elapsed = observation.elapsed_s
+        if self._last_elapsed is not None and observation.elapsed_s < self._last_elapsed:
+            self.reset()
         images = {}
-        for cam in self.encoder.cameras:
-            src = self.camera_map.get(cam, cam)
-            frame = observation.frames.get(src)
+        for cam in self.cameras:
+            frame = observation.frames.get(self.camera_map.get(cam, cam))
             if frame is None and len(observation.frames) == 1:
                 frame = next(iter(observation.frames.values()))
             if frame is None or frame.rgb is None:
                 return None  # no image yet
             images[cam] = frame.rgb
-        audio = None
-        if self.encoder.use_audio:
-            audio = observation.audio(self.mic, self.encoder.n_samples / self.encoder.sample_rate)
+        self._last_elapsed = observation.elapsed_s
+        audio = self._episode_audio(observation) if self.encoder.use_audio else None
+        t0 = time.perf_counter()
+        action = self.policy.select_action(self.encoder.encode(images, observation.state, audio))
+        self._seconds += time.perf_counter() - t0
         self.calls += 1
-        return self.policy.select_action(self.encoder.encode(images, observation.state, audio))
+        return action
 
 
-def cmd_rollout(args) -> int:
-    """``miccheck rollout RUN OUT``: record policy rollouts (``--sim`` for the stand-ins)."""
-    import sys
+def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensemble: float | None = None,
+                       mic: str | None = None, camera_map: dict | None = None,
+                       threads: int | None = None) -> PolicyActionSource | None:
+    """The ``miccheck.policies`` entry point ``act``: a :class:`PolicyActionSource` for the ACT run folder
+    ``run``, or None when ``run`` is a folder but not an ACT run (another policy's). ``MicCheckError`` for
+    a missing folder or a damaged ACT run.
 
-    from miccheck_data import Dataset
+    ``n_action_steps``: actions executed from each chunk before predicting again (default: the run's);
+    ``temporal_ensemble``: ACT temporal ensembling with this coefficient instead (one action per chunk);
+    ``mic``: the rig's microphone to listen to (default: its first); ``camera_map``: policy camera -> rig
+    camera; ``threads``: torch threads for inference (the recorder's threads share the cores).
+    """
+    from ..run_folder import ACT, kind_of, read_json
 
-    from recorders.session import EpisodePlan
+    folder = Path(run)
+    if folder.is_dir() and (not (folder / "config.json").is_file() or kind_of(read_json(folder / "config.json")) != ACT):
+        return None
+    if threads is not None:
+        import torch
 
-    import torch
-
-    # The recorder's own threads (cameras, audio, writer) share the cores: spinning OpenMP threads would stall them.
-    torch.set_num_threads(max(1, args.threads))
-    policy = ACTPolicy.load(args.run)
-    if args.temporal_ensemble is not None:
-        import dataclasses
-
-        policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=args.temporal_ensemble,
+        torch.set_num_threads(max(1, int(threads)))
+    policy = ACTPolicy.load(folder)
+    if temporal_ensemble is not None:
+        policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=float(temporal_ensemble),
                                             n_action_steps=1)
-        policy.reset()
-    source = PolicyActionSource(policy, mic=args.mic_name)
-    ds = Dataset.create(args.out, exist_ok=True)
-    if args.sim:
-        from recorders.standins import SimulatedRig
-
-        rig = SimulatedRig(audio=args.sim_audio, seed=args.seed)
-        robot_type = "so101_sim"
-    else:
-        from recorders.devices import HardwareRig, hardware_config_from, load_config
-
-        if not args.config:
-            print("miccheck: error: rollout: give --config FILE.json (the rig of `miccheck record --config`) or --sim",
-                  file=sys.stderr)
-            return 2
-        rig = HardwareRig(hardware_config_from(load_config(args.config)))
-        robot_type = "so101"
-    try:
-        rig.start()
-        rig.action_source = source  # the policy drives the follower instead of the leader arm
-        session = rig.session(ds, rate_hz=args.rate or policy.config.control_rate_hz, task=f"rollout:{policy.config.use_audio and 'vision+audio' or 'vision'}",
-                              robot_type=robot_type, status=not args.quiet)
-        labels = {"policy": str(args.run), "object": "", "interaction": "rollout", "condition": args.condition}
-        with session:
-            results = session.record([EpisodePlan(seconds=args.seconds, labels=labels) for _ in range(args.episodes)],
-                                     reset_seconds=args.reset_seconds)
-    finally:
-        rig.close()
-    saved = [r for r in results if r.saved]
-    print(f"recorded {len(saved)} rollout(s) into {args.out}; the policy chose {source.calls} actions", file=sys.stderr)
-    return 0 if len(saved) == args.episodes else 1
+    elif n_action_steps is not None:
+        policy.config = dataclasses.replace(policy.config, n_action_steps=int(n_action_steps))
+    policy.reset()
+    return PolicyActionSource(policy, camera_map=camera_map, mic=mic, run=folder)

@@ -1,0 +1,176 @@
+"""``miccheck rollout``: a trained policy drives the follower through the recording session; every rollout
+is recorded as an episode.
+
+    miccheck rollout RUN OUT --config RIG.json [--episodes N --seconds S ...]     the SO-101 arm
+    miccheck rollout RUN OUT --sim [--sim-audio generator ...]                     the pty stand-ins (plumbing)
+    miccheck rollout RUN OUT --sim sound-sorting --episodes N --seed S             the simulated sound-sorting
+                                                                                   rig: N per condition
+
+The policy comes from the entry-point group ``miccheck.policies`` (ACT: ``miccheck_models.act.rollout:
+load_action_source``), so ``recorders`` never imports a model package. A loader is called as
+``load(run, n_action_steps=, temporal_ensemble=, mic=, camera_map=, threads=)`` and returns an action
+source (``next_action(observation)``; optional ``reset()``, ``control_rate_hz``, ``audio_rate``,
+``image_size``, ``task``, ``describe()``, ``calls``, ``mean_step_ms``) or None when ``run`` is not its kind
+of run. After recording, the success table of the new episodes (``miccheck_data.rollouts``) is printed.
+"""
+from __future__ import annotations
+
+import sys
+from importlib.metadata import entry_points
+
+POLICY_GROUP = "miccheck.policies"
+#: The old harness's episode length in the sound-sorting simulator (``--seconds`` default there).
+SOUND_SORTING_SECONDS = 15.0
+
+
+def register(sub) -> None:
+    """Add ``rollout`` to the ``miccheck`` parser."""
+    from miccheck_data.cli_types import non_negative, positive
+
+    p = sub.add_parser("rollout", help="run a trained policy on the follower arm or a simulated rig and record it",
+                       description="Record rollouts of the policy in RUN into the dataset folder OUT (created if "
+                                   "missing), then print the success table of the new episodes.")
+    p.add_argument("run", help="policy run folder (e.g. from `miccheck train act`)")
+    p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
+    p.add_argument("--policy", default=None, help=f"the {POLICY_GROUP} entry point to load RUN with "
+                   "(default: the first that recognises it)")
+    p.add_argument("--episodes", type=positive(int), default=1, help="episodes (with --sim sound-sorting: per condition)")
+    p.add_argument("--seconds", type=positive(float), default=None,
+                   help=f"episode length (default 10; with --sim sound-sorting at most {SOUND_SORTING_SECONDS:g})")
+    p.add_argument("--rate", type=positive(float), default=None, help="control rate in Hz (default: the policy's)")
+    p.add_argument("--reset-seconds", type=non_negative(float), default=1.0)
+    p.add_argument("--condition", default="", help="label stored with each rollout (arm and stand-ins)")
+    p.add_argument("--n-action-steps", type=positive(int), default=None,
+                   help="actions executed from each chunk before predicting again (default: the run's)")
+    p.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
+                   help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
+    p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`); its leader arm is not used")
+    p.add_argument("--mic-name", default=None, help="microphone the policy listens to (default: the rig's first)")
+    p.add_argument("--camera-map", action="append", default=[], metavar="POLICY=RIG",
+                   help="feed the rig's camera RIG to the policy's camera POLICY; repeat for more")
+    p.add_argument("--sim", nargs="?", const="standins", choices=("standins", "sound-sorting"), default=None,
+                   help="--sim: the pty stand-ins with a looping test video (tests the plumbing, not the policy); "
+                        "--sim sound-sorting: the simulated sound-sorting rig (the policy's closed loop)")
+    p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
+    p.add_argument("--seed", type=int, default=0, help="stand-ins' seed; sound-sorting: scene i has seed (SEED, i)")
+    p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
+    p.add_argument("--json", action="store_true", help="print the success table as JSON")
+    p.add_argument("--quiet", action="store_true", help="no status line and no table")
+    p.set_defaults(func=cmd_rollout)
+
+
+def load_policy(run, *, name: str | None = None, **options):
+    """The action source for ``run`` from the first ``miccheck.policies`` entry point that recognises it
+    (or the one called ``name``); ``MicCheckError`` when none does."""
+    from miccheck_data.errors import MicCheckError
+
+    eps = sorted(entry_points(group=POLICY_GROUP), key=lambda e: e.name)
+    names = ", ".join(e.name for e in eps) or "none installed"
+    if name is not None:
+        eps = [e for e in eps if e.name == name]
+        if not eps:
+            raise MicCheckError(None, "--policy", f"no {POLICY_GROUP} entry point {name!r} (installed: {names})")
+    for ep in eps:
+        source = ep.load()(run, **options)
+        if source is not None:
+            return source
+    raise MicCheckError(run, None, f"not a policy run that an installed policy loads ({POLICY_GROUP}: {names})")
+
+
+def _camera_map(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        policy_cam, sep, rig_cam = item.partition("=")
+        if not sep or not policy_cam or not rig_cam:
+            raise ValueError(f"--camera-map {item!r}: expected POLICY=RIG")
+        out[policy_cam] = rig_cam
+    return out
+
+
+def _describe(source) -> dict:
+    return source.describe() if hasattr(source, "describe") else {}
+
+
+def _record_sound_sorting(args, ds, source, rate: float) -> None:
+    try:
+        from .sim.sound_sorting.rig import run_sound_sorting
+    except ImportError as exc:
+        raise RuntimeError(f"--sim sound-sorting: the simulated rig is unavailable ({exc})") from None
+    run_sound_sorting(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
+                      max_seconds=args.seconds or SOUND_SORTING_SECONDS, control_rate_hz=rate,
+                      audio_rate=getattr(source, "audio_rate", None), image_size=getattr(source, "image_size", None),
+                      labels={"policy": str(args.run), "interaction": "rollout"},
+                      task=getattr(source, "task", "rollout"), status=not args.quiet)
+
+
+def _record_rig(args, ds, source, rate: float) -> list:
+    from .session import EpisodePlan
+
+    if args.sim == "standins":
+        from .standins import SimulatedRig
+
+        rig = SimulatedRig(audio=args.sim_audio, seed=args.seed)
+        robot_type = "so101_sim"
+    else:
+        from .devices import HardwareRig, hardware_config_from, load_config
+
+        if not args.config:
+            raise ValueError("give --config FILE.json (the rig of `miccheck record --config`), --sim or --sim sound-sorting")
+        config = hardware_config_from(load_config(args.config))
+        config.leader_port = None  # the policy drives the follower: never open the leader arm
+        rig = HardwareRig(config)
+        robot_type = "so101"
+    try:
+        rig.start()
+        rig.action_source = source  # the policy drives the follower instead of the (simulated) leader arm
+        session = rig.session(ds, rate_hz=rate, task=getattr(source, "task", "rollout"), robot_type=robot_type,
+                              status=not args.quiet)
+        labels = {"policy": str(args.run), "object": "", "interaction": "rollout", "condition": args.condition}
+        with session:
+            return session.record([EpisodePlan(seconds=args.seconds or 10.0, labels=labels)
+                                   for _ in range(args.episodes)], reset_seconds=args.reset_seconds)
+    finally:
+        rig.close()
+
+
+def cmd_rollout(args) -> int:
+    """Record the rollouts, then print the success table of the episodes this call added. Exit 0 when every
+    planned episode was saved, 1 when one was not, 2 on bad arguments or a run no policy loads."""
+    import json
+
+    from miccheck_data import Dataset
+    from miccheck_data.rollouts import format_table, success_table
+
+    try:
+        options = dict(n_action_steps=args.n_action_steps, temporal_ensemble=args.temporal_ensemble,
+                       mic=args.mic_name, camera_map=_camera_map(args.camera_map), threads=args.threads)
+    except ValueError as exc:
+        print(f"miccheck: error: rollout: {exc}", file=sys.stderr)
+        return 2
+    source = load_policy(args.run, name=args.policy, **options)
+    rate = args.rate or getattr(source, "control_rate_hz", None) or 50.0
+    ds = Dataset.create(args.out, exist_ok=True)
+    before = {e["episode_id"] for e in ds.entries}
+    try:
+        if args.sim == "sound-sorting":
+            _record_sound_sorting(args, ds, source, rate)
+            planned = 2 * args.episodes
+        else:
+            _record_rig(args, ds, source, rate)
+            planned = args.episodes
+    except ValueError as exc:
+        print(f"miccheck: error: rollout: {exc}", file=sys.stderr)
+        return 2
+    ds = Dataset.open(args.out)
+    new = [e["episode_id"] for e in ds.entries if e["episode_id"] not in before]
+    calls = getattr(source, "calls", None)
+    print(f"recorded {len(new)} rollout(s) into {args.out}"
+          + (f"; the policy chose {calls} actions ({getattr(source, 'mean_step_ms', 0.0):.2f} ms each)"
+             if calls is not None else ""), file=sys.stderr)
+    if new and not args.quiet:
+        table = success_table(ds, episode_ids=new)
+        if args.json:
+            print(json.dumps({**table, "policy": _describe(source)}, indent=1, default=str))
+        else:
+            print(format_table(table))
+    return 0 if len(new) >= planned else 1
