@@ -4,7 +4,8 @@ A rollout is an episode like any other; what this module reads of each one:
 
 * labels ``condition`` (e.g. ``has_screw`` / ``no_screw``), ``scene`` (the scene's index ``i``: the same
   index under two conditions is the same scene, seed ``(seed, i)``) and ``outcome`` (where it ended:
-  ``left`` / ``right`` for a bin, anything else, e.g. ``table`` / ``floor`` / ``none``, for no bin);
+  ``left`` / ``right`` for a bin, anything else, e.g. ``table`` / ``floor`` / ``none``, for no bin; without
+  the label, the ``outcome`` of an ``outcome`` event, else the ``where`` of the last ``cap_landed``);
 * the episode's ``success`` attribute (the cap rests in the bin its condition asks for; an episode without
   one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
 * events ``grasp`` (the jaws closed on the cap; none: a grasp failure), ``cap_landed`` (its ``where``
@@ -52,9 +53,10 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     events = ep.events()
     kinds = [e.kind for e in events]
     outcome = labels.get("outcome", "")
-    if not outcome:
-        landed = [e.data.get("where") for e in events if e.kind == "cap_landed"]
-        outcome = str(landed[-1]) if landed and landed[-1] else "none"
+    if not outcome:  # an ``outcome`` event, else where the cap last landed
+        said = [e.data.get("outcome") for e in events if e.kind == "outcome"]
+        said = said or [e.data.get("where") for e in events if e.kind == "cap_landed"]
+        outcome = str(said[-1]) if said and said[-1] else "none"
     decisions = [e.data.get("bin") for e in events if e.kind == "decision"]
     success = None if ep.success is None else bool(ep.success)
     grasped = "grasp" in kinds

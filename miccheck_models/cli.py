@@ -55,15 +55,17 @@ def cmd_train_act(args, *, quiet: bool = False) -> int:
 
 
 def cmd_eval_act(args) -> int:
+    """``miccheck eval act RUN --sim sound-sorting``: record the rollouts (``miccheck rollout``), print the table."""
+    from miccheck_data.rollouts import format_table
+
     from .act.evaluate import evaluate_act_sim
 
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
-                         temporal_ensemble=args.temporal_ensemble)
-    for cond, rate in s["success_rate"].items():
-        print(f"  {cond:<10s} success {rate:.2f} ({s['successes'][cond]}/{args.episodes})")
-    print(f"overall {s['overall_success_rate']:.2f} ({s['n_action_steps']} actions per chunk); "
-          f"results: {Path(args.out or args.run) / 'eval_sound_sorting.json'}")
+                         temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds)
+    print(format_table(s["table"]))
+    out = Path(args.out or Path(args.run) / f"eval_seed{args.seed}")
+    print(f"{s['n_action_steps']} actions per chunk; rollouts: {s['dataset']}; results: {out / 'eval_sound_sorting.json'}")
     return 0
 
 
@@ -183,17 +185,22 @@ def register(sub) -> None:
     m.add_argument("--out", type=Path)
     m.set_defaults(func=cmd_eval_melcnn)
 
-    a = es.add_parser("act")
+    a = es.add_parser("act", help="closed loop in the simulated sound-sorting rig, recorded as rollouts",
+                      description="Record --episodes rollouts per condition with `miccheck rollout RUN OUT/rollouts "
+                                  "--sim sound-sorting` and print their success table; writes "
+                                  "OUT/eval_sound_sorting.json (OUT default: RUN/eval_seed<SEED>).")
     a.add_argument("run", type=Path)
     a.add_argument("--sim", default="sound-sorting", choices=("sound-sorting",))
     a.add_argument("--episodes", type=positive(int), default=10, help="episodes per condition")
-    a.add_argument("--seed", type=int, default=1000)
-    a.add_argument("--out", type=Path)
+    a.add_argument("--seed", type=int, default=1000, help="scene i of either condition has seed (SEED, i)")
+    a.add_argument("--out", type=Path, help="results folder (default: RUN/eval_seed<SEED>)")
     a.add_argument("--n-action-steps", type=positive(int), default=None,
                    help="actions executed from each chunk before predicting again (default: the run's, set by its preset)")
     a.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
                    help="ACT temporal ensembling (e.g. 0.01): predict every step and average (default: the run's)")
-    a.add_argument("--no-video", action="store_true")
+    a.add_argument("--max-seconds", type=positive(float), default=None,
+                   help="episode length limit (default: the rig's, 15 s)")
+    a.add_argument("--no-video", action="store_true", help="no frame strip and video of each condition's first rollout")
     a.set_defaults(func=cmd_eval_act)
 
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")

@@ -91,12 +91,17 @@ def _describe(source) -> dict:
     return source.describe() if hasattr(source, "describe") else {}
 
 
-def _record_sound_sorting(args, ds, source, rate: float) -> None:
+def sound_sorting_rig():
+    """``recorders.sim.sound_sorting.rig.run_sound_sorting`` (imported when a rollout needs it)."""
     try:
         from .sim.sound_sorting.rig import run_sound_sorting
     except ImportError as exc:
         raise RuntimeError(f"--sim sound-sorting: the simulated rig is unavailable ({exc})") from None
-    run_sound_sorting(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
+    return run_sound_sorting
+
+
+def _record_sound_sorting(args, ds, source, rate: float) -> None:
+    sound_sorting_rig()(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
                       max_seconds=args.seconds or SOUND_SORTING_SECONDS, control_rate_hz=rate,
                       audio_rate=getattr(source, "audio_rate", None), image_size=getattr(source, "image_size", None),
                       labels={"policy": str(args.run), "interaction": "rollout"},

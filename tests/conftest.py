@@ -91,3 +91,27 @@ def pty_bus():
     ok, reason = pty_available()
     if not ok:
         pytest.skip(reason)
+
+
+@pytest.fixture
+def sound_sorting_rig(monkeypatch):
+    """The simulated sound-sorting rig for ``miccheck rollout --sim sound-sorting`` / ``eval act``: the real one
+    (``recorders.sim.sound_sorting.rig``) when it is in the tree, else ``_sound_sorting_standin`` (the old
+    harness's stepping, writing real episodes). Yields the rig function in use."""
+    import importlib.util
+
+    import recorders.rollout
+
+    try:
+        real = importlib.util.find_spec("recorders.sim.sound_sorting.rig") is not None
+    except ImportError:
+        real = False
+    if real:
+        yield recorders.rollout.sound_sorting_rig()
+        return
+    import _sound_sorting_standin as standin
+
+    if standin.SoundSortingSim is None:
+        pytest.skip("neither the simulated rig nor the simulator is in this tree")
+    monkeypatch.setattr(recorders.rollout, "sound_sorting_rig", lambda: standin.run_sound_sorting)
+    yield standin.run_sound_sorting

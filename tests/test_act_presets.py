@@ -79,7 +79,7 @@ def test_unknown_preset_and_setting_are_errors():
         type(SOUND_SORTING)(name="x", summary="", model={"camera_names": ("a",)})
 
 
-def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path):
+def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path, sound_sorting_rig):
     from miccheck_data.sim.sound_sorting import write_demonstrations
     from miccheck_models.act.evaluate import evaluate_act_sim
     from miccheck_models.act.policy import ACTPolicy
@@ -94,15 +94,15 @@ def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path):
     config = ACTPolicy.load(run).config
     assert (config.n_action_steps, config.audio_window_s, config.n_audio_tokens) == (40, 1.0, 5)
     assert config.control_rate_hz == 50.0 and config.camera_names == ("front",)
-    s = evaluate_act_sim(run, episodes_per_condition=1, max_steps=3, save_frames=False)  # `miccheck eval act`'s
+    s = evaluate_act_sim(run, episodes_per_condition=1, max_seconds=0.06, save_frames=False)  # `miccheck eval act`'s
     assert s["n_action_steps"] == 40 and s["control_rate_hz"] == config.control_rate_hz
     assert s["audio_rate"] == config.audio_sample_rate
 
 
-def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, monkeypatch):
+def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, monkeypatch, sound_sorting_rig):
     import numpy as np
 
-    import miccheck_data.sim.sound_sorting as sim
+    import recorders.rollout
     from miccheck_data.features import LogMelConfig
     from miccheck_models.act.config import ACTConfig
     from miccheck_models.act.evaluate import evaluate_act_sim
@@ -115,13 +115,12 @@ def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, mo
              "observation.audio": {"mean": np.zeros(32), "std": np.ones(32)}}
     run = ACTPolicy.from_config(config, stats).save(tmp_path / "run")
     seen = {}
-    real = sim.evaluate_policy
 
-    def spy(policy_fn, **kw):
-        seen.update(kw)
-        return real(policy_fn, **kw)
+    def spy(dataset, source, **kw):
+        seen.update(kw, audio_s=source.audio_s)
+        return sound_sorting_rig(dataset, source, **kw)
 
-    monkeypatch.setattr(sim, "evaluate_policy", spy)
-    s = evaluate_act_sim(run, episodes_per_condition=1, max_steps=3, save_frames=False)
-    assert (seen["control_rate_hz"], seen["audio_rate"], seen["history_s"]) == (25.0, 16_000, 1.0)
-    assert seen["image_size"] == (96, 128) and s["audio_rate"] == 16_000
+    monkeypatch.setattr(recorders.rollout, "sound_sorting_rig", lambda: spy)
+    s = evaluate_act_sim(run, episodes_per_condition=1, max_seconds=0.12, save_frames=False)
+    assert (seen["control_rate_hz"], seen["audio_rate"], seen["audio_s"]) == (25.0, 16_000, 1.0)
+    assert seen["image_size"] == (96, 128) and s["audio_rate"] == 16_000 and seen["max_seconds"] == 0.12

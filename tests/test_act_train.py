@@ -1,4 +1,5 @@
-"""ACT end to end at a tiny size: synth demos -> train (also two gloo processes) -> closed-loop eval."""
+"""ACT end to end at a tiny size: synth demos -> train (also two gloo processes) -> closed-loop eval (recorded
+rollouts; the ``sound_sorting_rig`` fixture of conftest.py)."""
 from __future__ import annotations
 
 import json
@@ -9,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from miccheck_data import Dataset
 from miccheck_models.act.evaluate import evaluate_act_sim
 from miccheck_models.act.policy import ACTPolicy
 from miccheck_models.act.runtime import ObservationEncoder
@@ -25,7 +27,7 @@ def demos(tmp_path_factory):
 
 
 @pytest.mark.parametrize("use_audio", [True, False])
-def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio):
+def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio, sound_sorting_rig):
     run = tmp_path / "run"
     r = train_act(demos, run, ACTTrainConfig(preset="small", steps=12, batch_size=4, num_workers=0, use_audio=use_audio,
                                              save_every=6, log_every=3), progress=False)
@@ -38,13 +40,14 @@ def test_train_and_evaluate_closed_loop(demos, tmp_path, use_audio):
     obs = enc.encode({"front": np.zeros((96, 128, 3), np.uint8)}, np.zeros(6, np.float32),
                      np.zeros((24_000, 1), np.int16) if use_audio else None)
     assert policy.select_action(obs).shape == (6,)
-    s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=use_audio)
+    s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=use_audio, max_seconds=2.0)
     assert set(s["success_rate"]) == {"has_screw", "no_screw"}
-    saved = json.loads((run / "eval_sound_sorting.json").read_text())
+    saved = json.loads((run / "eval_seed1000" / "eval_sound_sorting.json").read_text())
     assert saved["use_audio"] is use_audio
-    assert len(saved["details"]) == 2 and {"grasped", "outcome", "cap_xyz"} <= set(saved["details"][0])
+    assert len(saved["details"]) == 2 and {"grasped", "outcome", "episode_id"} <= set(saved["details"][0])
+    assert len(Dataset.open(run / "eval_seed1000" / "rollouts")) == 2
     if use_audio:
-        assert (run / "rollout_has_screw.png").exists()
+        assert (run / "eval_seed1000" / "rollout_has_screw.png").exists()
 
 
 @pytest.mark.parametrize("cache", [True, False])
@@ -99,7 +102,7 @@ def test_lr_schedule_warms_up_then_decays_to_five_percent():
     assert lr_factor(500, ACTConfig.paper(), 1000) == 1.0  # the paper's constant rate
 
 
-def test_state_velocity_matches_between_view_and_runtime(demos, tmp_path):
+def test_state_velocity_matches_between_view_and_runtime(demos, tmp_path, sound_sorting_rig):
     from miccheck_data.views import PolicyFrames
 
     run = tmp_path / "run"
@@ -119,7 +122,7 @@ def test_state_velocity_matches_between_view_and_runtime(demos, tmp_path):
     np.testing.assert_allclose(got[0][6:], 0.0)
     enc.reset()
     assert np.allclose(enc.encode({"front": image}, states[5])["observation.state"][6:], 0.0)
-    s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=False)
+    s = evaluate_act_sim(run, episodes_per_condition=1, save_frames=False, max_seconds=2.0)
     assert set(s["success_rate"]) == {"has_screw", "no_screw"}
 
 

@@ -1,79 +1,100 @@
-"""Closed-loop evaluation of an ACT run in the simulated sound-sorting task."""
+"""Closed-loop evaluation of an ACT run in the simulated sound-sorting task, as recorded rollouts.
+
+``evaluate_act_sim`` (behind ``miccheck eval act``) runs the very command a user runs,
+
+    miccheck rollout RUN OUT/rollouts --policy act --sim sound-sorting --episodes N --seed S
+
+in this process through the ``miccheck`` dispatcher (so this package never imports ``recorders``): the
+policy drives the simulated rig through the recording session, exactly as it drives the SO-101, and every
+rollout is an episode of the dataset ``OUT/rollouts``. The success table is then computed from that
+dataset (``miccheck_data.rollouts``), so a failed rollout can be opened like any recording.
+"""
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from pathlib import Path
 
-from .policy import ACTPolicy
-from .runtime import ObservationEncoder
+from miccheck_data.errors import MicCheckError
+
+from .rollout import load_action_source
+
+
+def _summary(run: Path, source, table: dict, seed: int, episodes_per_condition: int, seconds: float) -> dict:
+    """``eval_sound_sorting.json``: the keys of the old harness (read by benchmarks/) plus the table."""
+    d = source.describe()
+    conditions = table["conditions"]
+    details = [{"condition": r["condition"], "episode": int(r["scene"]) if r["scene"].lstrip("-").isdigit() else r["scene"],
+                **{k: r[k] for k in ("episode_id", "outcome", "success", "grasped", "failure", "decision",
+                                      "impacts", "steps", "duration_s")}} for r in table["details"]]
+    return {
+        "run": str(run), "use_audio": d["use_audio"], "seed": seed, "control_rate_hz": d["control_rate_hz"],
+        "audio_rate": d["audio_rate"], "temporal_ensemble_coeff": d["temporal_ensemble_coeff"],
+        "n_action_steps": d["n_action_steps"], "episodes_per_condition": episodes_per_condition,
+        "success_rate": {c: v["success_rate"] for c, v in conditions.items()},
+        "overall_success_rate": table["overall"]["success_rate"],
+        "successes": {c: v["successes"] for c, v in conditions.items()},
+        "outcomes": {c: [r["outcome"] for r in details if r["condition"] == c] for c in conditions},
+        "seconds": round(seconds, 1), "dataset": table["dataset"], "details": details, "table": table,
+    }
 
 
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
                      out: str | Path | None = None, save_frames: bool = True,
                      temporal_ensemble: float | None = None, n_action_steps: int | None = None,
-                     max_steps: int | None = None) -> dict:
-    """Roll the policy out in the simulator; writes ``eval_sound_sorting.json`` (+ a frame strip and video
-    per condition: ``rollout_<condition>.png`` / ``.mp4``) into ``out`` (default: the run folder).
+                     max_seconds: float | None = None) -> dict:
+    """Record ``episodes_per_condition`` rollouts per condition (scene i: seed ``(seed, i)``, the same scenes
+    under both conditions) into ``out/rollouts`` and write ``out/eval_sound_sorting.json`` (+ a frame strip
+    and video of each condition's first rollout, ``rollout_<condition>.png`` / ``.mp4``, made from the
+    recorded episode). ``out`` defaults to ``RUN/eval_seed<seed>``; an ``out/rollouts`` that already holds
+    episodes is refused (a table must not mix two evaluations).
 
-    The simulator runs at the policy's control rate and audio rate, renders its image size and keeps at
-    least its audio window of microphone history (all from the run's ``ACTConfig``).
+    The rig runs at the policy's control rate and audio rate and renders its image size; the policy hears
+    the newest ``audio_window_s`` of each episode (all from the run's ``ACTConfig``, through
+    ``PolicyActionSource``). ``temporal_ensemble``: ACT temporal ensembling with this coefficient instead
+    of the run's setting; ``n_action_steps``: actions executed from each chunk before predicting again
+    (default: the run's); ``max_seconds``: episode length limit (default: the rig's, 15 s).
 
-    ``temporal_ensemble``: run with ACT's temporal ensembling (coefficient, e.g. 0.01: a chunk is
-    predicted every step and all predictions for a step are averaged) instead of the run's setting.
-    ``n_action_steps``: execute this many actions of each chunk before predicting again (default: the
-    run's, set by its preset); fewer re-plans more often and so corrects a reach sooner.
-    ``max_steps``: control steps per episode (default: the simulator's 15 s).
+    Returns the JSON written: ``success_rate`` / ``successes`` / ``outcomes`` per condition,
+    ``overall_success_rate``, ``details`` (per rollout: condition, episode (scene index), episode_id,
+    outcome, success, grasped, failure, impacts, steps), ``table`` (``miccheck_data.rollouts.success_table``),
+    ``dataset``, and what ran (``use_audio``, rates, ``n_action_steps``, ``seed``).
     """
-    from miccheck_data.sim.sound_sorting import evaluate_policy, frame_strip, save_video
-
-    import torch
-
-    # Batch-of-one inference gains nothing from threads, and spinning OpenMP threads stall on a busy machine.
-    torch.set_num_threads(1)
-    run = Path(run)
-    policy = ACTPolicy.load(run)
-    if temporal_ensemble is not None:
-        policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=temporal_ensemble, n_action_steps=1)
-        policy.reset()
-    elif n_action_steps is not None:
-        policy.config = dataclasses.replace(policy.config, n_action_steps=int(n_action_steps))
-        policy.reset()
-    enc = ObservationEncoder(policy)
-    cam = enc.cameras[0]
-    latency = []
-
-    def policy_fn(obs):
-        t0 = time.perf_counter()
-        action = policy.select_action(enc.encode({cam: obs["image"]}, obs["state"], obs["audio_history"]))
-        latency.append(time.perf_counter() - t0)
-        return action
+    from miccheck_data import Dataset
+    from miccheck_data.cli import main as miccheck
+    from miccheck_data.pictures import episode_frame_strip, episode_video
+    from miccheck_data.rollouts import success_table
 
     t0 = time.perf_counter()
-    config = policy.config
-    res = evaluate_policy(policy_fn, episodes_per_condition=episodes_per_condition, seed=seed, max_steps=max_steps,
-                          reset_fn=lambda info: (policy.reset(), enc.reset()), image_size=enc.image_size,
-                          control_rate_hz=config.control_rate_hz, audio_rate=enc.sample_rate,
-                          history_s=max(0.5, config.audio_window_s), record_frames=save_frames)
-    out = Path(out) if out else run
+    run = Path(run)
+    source = load_action_source(run, n_action_steps=n_action_steps, temporal_ensemble=temporal_ensemble)
+    if source is None:
+        raise MicCheckError(run, None, "not an ACT run folder")
+    out = Path(out) if out else run / f"eval_seed{seed}"
+    data = out / "rollouts"
+    if Dataset.is_dataset(data) and len(Dataset.open(data)):
+        raise MicCheckError(data, None, f"already holds {len(Dataset.open(data))} recorded rollouts: "
+                                        "give another --out, or remove it to evaluate again")
+    argv = ["rollout", str(run), str(data), "--policy", "act", "--sim", "sound-sorting",
+            "--episodes", str(int(episodes_per_condition)), "--seed", str(int(seed)), "--threads", "1", "--quiet"]
+    if temporal_ensemble is not None:
+        argv += ["--temporal-ensemble", str(temporal_ensemble)]
+    elif n_action_steps is not None:
+        argv += ["--n-action-steps", str(int(n_action_steps))]
+    if max_seconds is not None:
+        argv += ["--seconds", str(float(max_seconds))]
+    code = miccheck(argv)
+    if code != 0:
+        raise MicCheckError(data, None, f"recording the rollouts failed (`miccheck {' '.join(argv)}` exited {code})")
+    table = success_table(data)
+    summary = _summary(run, source, table, seed, int(episodes_per_condition), time.perf_counter() - t0)
     out.mkdir(parents=True, exist_ok=True)
-    frames = res.pop("frames", {})
-    summary = {
-        "run": str(run), "use_audio": policy.config.use_audio, "seed": seed,
-        "control_rate_hz": config.control_rate_hz, "audio_rate": enc.sample_rate,
-        "temporal_ensemble_coeff": policy.config.temporal_ensemble_coeff,
-        "n_action_steps": policy.config.n_action_steps,
-        "episodes_per_condition": episodes_per_condition,
-        "success_rate": res["success_rate"], "overall_success_rate": res["overall_success_rate"],
-        "successes": res["successes"], "outcomes": res["outcomes"],
-        "seconds": round(time.perf_counter() - t0, 1),
-        "mean_step_ms": round(1000 * sum(latency) / max(len(latency), 1), 2),
-        "details": res.get("details", []),  # per episode: outcome, grasped, where the cap ended
-    }
-    (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str))
-    for cond, fr in frames.items():
-        if fr:
-            frame_strip(fr, out / f"rollout_{cond}.png")
-            save_video(fr, out / f"rollout_{cond}.mp4")
+    (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+    if save_frames:
+        ds = Dataset.open(data)
+        for cond in table["conditions"]:
+            first = next(r["episode_id"] for r in table["details"] if r["condition"] == cond)
+            path = ds.episode_path(next(e for e in ds.entries if e["episode_id"] == first))
+            episode_frame_strip(path, out / f"rollout_{cond}.png")
+            episode_video(path, out / f"rollout_{cond}.mp4")
     return summary

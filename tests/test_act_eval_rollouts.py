@@ -1,0 +1,109 @@
+"""`miccheck eval act` is a recorded rollout: `miccheck rollout RUN OUT --sim sound-sorting` through the
+dispatcher, the table computed from the recorded dataset. Where the simulated rig
+(recorders.sim.sound_sorting.rig) is not in the tree, the fixture ``sound_sorting_rig`` puts a stand-in that
+steps the simulator as the old harness did in its place (tests/_sound_sorting_standin.py); the subprocess
+test of the real rig skips then."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from miccheck_data import Dataset
+from miccheck_data.cli import main
+from miccheck_data.errors import MicCheckError
+from miccheck_data.validate import validate_path
+from miccheck_models.act.config import ACTConfig
+from miccheck_models.act.evaluate import evaluate_act_sim
+from miccheck_models.act.policy import ACTPolicy
+
+CLI = [sys.executable, "-m", "miccheck_data.cli"]
+
+
+def _has_rig() -> bool:
+    try:
+        return importlib.util.find_spec("recorders.sim.sound_sorting.rig") is not None
+    except ImportError:
+        return False
+
+
+HAS_RIG = _has_rig()
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    config = ACTConfig.small(camera_names=("front",), audio_window_s=0.2, chunk_size=8, n_action_steps=4)
+    stats = {"observation.state": {"mean": np.zeros(6), "std": np.ones(6)},
+             "action": {"mean": np.zeros(6), "std": np.ones(6)},
+             "observation.audio": {"mean": np.zeros(32), "std": np.ones(32)}}
+    return ACTPolicy.from_config(config, stats).save(tmp_path_factory.mktemp("act") / "run")
+
+
+def test_eval_records_rollouts_and_writes_the_table(run, tmp_path, sound_sorting_rig):
+    out = tmp_path / "ev"
+    s = evaluate_act_sim(run, episodes_per_condition=2, seed=3, max_seconds=0.3, out=out, n_action_steps=2)
+    saved = json.loads((out / "eval_sound_sorting.json").read_text())
+    assert saved["success_rate"] == s["success_rate"] and set(s["success_rate"]) == {"has_screw", "no_screw"}
+    assert (s["n_action_steps"], s["seed"], s["episodes_per_condition"], s["use_audio"]) == (2, 3, 2, True)
+    assert s["control_rate_hz"] == 50.0 and s["audio_rate"] == 48_000
+    assert [(d["condition"], d["episode"]) for d in s["details"]] == [
+        ("has_screw", 0), ("has_screw", 1), ("no_screw", 0), ("no_screw", 1)]
+    assert all({"grasped", "outcome", "success", "episode_id"} <= set(d) for d in s["details"])
+    assert s["successes"] == {"has_screw": 0, "no_screw": 0}  # 0.3 s: nothing is sorted
+    assert s["table"]["scene_pairs"]["pairs"] == 2 and s["table"]["conditions"]["has_screw"]["grasp_missed"] == 2
+    ds = Dataset.open(out / "rollouts")
+    assert len(ds) == 4 and validate_path(out / "rollouts") == []
+    ep = ds.reader(0)
+    assert ep.labels["policy"] == str(run) and ep.labels["interaction"] == "rollout" and ep.task == "rollout:vision+audio"
+    assert abs(len(ep.robot) - 15) <= 1  # 0.3 s at the run's 50 Hz
+    assert (out / "rollout_has_screw.png").stat().st_size > 0 and (out / "rollout_no_screw.mp4").exists()
+    with pytest.raises(MicCheckError, match="already holds 4 recorded rollouts"):
+        evaluate_act_sim(run, episodes_per_condition=1, seed=3, max_seconds=0.1, out=out)
+
+
+def test_eval_act_command_prints_the_table(run, tmp_path, sound_sorting_rig, capsys):
+    assert main(["eval", "act", str(run), "--episodes", "1", "--seed", "5", "--max-seconds", "0.1",
+                 "--out", str(tmp_path / "ev"), "--no-video"]) == 0
+    text = capsys.readouterr().out
+    assert "has_screw" in text and "no_screw" in text and "scene pairs" in text and "chance" in text
+    assert not (tmp_path / "ev" / "rollout_has_screw.png").exists()
+    assert main(["eval", "act", str(tmp_path), "--episodes", "1"]) == 2  # not an ACT run: one error line
+
+
+def test_rollout_refuses_a_folder_no_policy_loads(tmp_path):
+    (tmp_path / "run").mkdir()
+    out = subprocess.run([*CLI, "rollout", str(tmp_path / "run"), str(tmp_path / "ro"), "--sim"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "not a policy run that an installed policy loads" in out.stderr, out.stderr
+    out = subprocess.run([*CLI, "rollout", str(tmp_path / "run"), str(tmp_path / "ro"), "--policy", "nope"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "no miccheck.policies entry point 'nope'" in out.stderr, out.stderr
+
+
+@pytest.mark.skipif(HAS_RIG, reason="the simulated rig is in the tree")
+def test_rollout_says_when_the_rig_is_missing(run, tmp_path):
+    out = subprocess.run([*CLI, "rollout", str(run), str(tmp_path / "ro"), "--sim", "sound-sorting"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "the simulated rig is unavailable" in out.stderr, out.stderr
+
+
+@pytest.mark.skipif(not HAS_RIG, reason="recorders.sim.sound_sorting.rig is not in this tree yet")
+def test_eval_act_through_the_simulated_rig(run, tmp_path):
+    ev = tmp_path / "ev"
+    out = subprocess.run([*CLI, "eval", "act", str(run), "--episodes", "1", "--seed", "2", "--max-seconds", "0.5",
+                          "--out", str(ev), "--no-video"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "has_screw" in out.stdout and "scene pairs" in out.stdout
+    s = json.loads((ev / "eval_sound_sorting.json").read_text())
+    assert set(s["success_rate"]) == {"has_screw", "no_screw"} and len(s["details"]) == 2
+    assert [d["episode"] for d in s["details"]] == [0, 0]
+    ds = Dataset.open(ev / "rollouts")
+    assert sorted(e["labels"]["condition"] for e in ds.entries) == ["has_screw", "no_screw"]
+    assert all(e["labels"]["scene"] == "0" for e in ds.entries)
+    assert validate_path(ev / "rollouts") == []
+    info = subprocess.run([*CLI, "info", str(ev / "rollouts")], capture_output=True, text=True, timeout=120)
+    assert info.returncode == 0 and "label condition: has_screw x1, no_screw x1" in info.stdout
