@@ -8,7 +8,10 @@ configuration of the reported table): every training flag left out is the preset
 ``ACTTrainConfig.from_preset`` exactly as ``miccheck train act --preset NAME`` resolves it. Each run is
 evaluated executing the preset's actions per chunk and whole chunks, each on three sets of unseen
 scenes (seeds 1000, 2000, 3000; one set of 10 + 10 episodes swings by +-0.15, so rows pool the three).
-`--eval-only` re-evaluates the runs already in --out.
+Every evaluation is `miccheck eval act`'s: the rollouts are recorded through the recording session into
+``<run>/eval_k<K>_seed<S>/rollouts`` (open them like any recording) and the table is computed from them.
+`--eval-only` evaluates the runs already in --out; an evaluation already recorded there is read back, not
+repeated (remove its folder to record it again).
 """
 from __future__ import annotations
 
@@ -62,12 +65,23 @@ def train_config(args: argparse.Namespace, use_audio: bool):
                                       image_shift_px=args.image_shift)
 
 
+def evaluate(run: Path, args: argparse.Namespace, k: int, seed: int) -> dict:
+    """``eval_sound_sorting.json`` of one scene set, recorded now or read back from an earlier recording."""
+    from miccheck_models.act.evaluate import evaluate_act_sim
+
+    out = run / f"eval_k{k}_seed{seed}"
+    done = out / "eval_sound_sorting.json"
+    if done.exists() and "table" in (saved := json.loads(done.read_text())):
+        return saved
+    return evaluate_act_sim(run, episodes_per_condition=args.episodes, seed=seed, temporal_ensemble=args.temporal_ensemble,
+                            n_action_steps=k, out=out, save_frames=seed == args.eval_seeds[0])
+
+
 def main() -> None:
     set_openmp_wait_policy(None)  # before torch loads: training has the cores (2x faster than passive)
     args = parse_args()
     from miccheck_data import Dataset
     from miccheck_data.sim.sound_sorting import write_demonstrations
-    from miccheck_models.act.evaluate import evaluate_act_sim
     from miccheck_models.act.train import train_act
 
     data = args.out / "demos"
@@ -86,10 +100,7 @@ def main() -> None:
         chunk = json.loads((run / "config.json").read_text())["act"]["chunk_size"]
         for k in args.n_action_steps or sorted({tc.n_action_steps or chunk, chunk}):
             t1 = time.perf_counter()
-            evs = [evaluate_act_sim(run, episodes_per_condition=args.episodes, seed=seed,
-                                    temporal_ensemble=args.temporal_ensemble, n_action_steps=k,
-                                    out=run / f"eval_k{k}_seed{seed}", save_frames=seed == args.eval_seeds[0])
-                   for seed in args.eval_seeds]
+            evs = [evaluate(run, args, k, seed) for seed in args.eval_seeds]
             t2 = time.perf_counter()
             pooled = {c: sum(e["success_rate"][c] for e in evs) / len(evs) for c in ("has_screw", "no_screw")}
             rows.append({"input": name, "n_action_steps": evs[0]["n_action_steps"], **pooled,

@@ -6,7 +6,8 @@ Runs, each as its own process (the user's path, no flag beyond the preset and th
 
     miccheck synth sound-sorting DATA --episodes 20 --seed DEMO_SEED
     miccheck train act --dataset DATA --out RUN --preset PRESET
-    miccheck eval act RUN --sim sound-sorting --episodes N --seed S      (for each scene seed S)
+    miccheck eval act RUN --sim sound-sorting --episodes N --seed S      (for each scene seed S: the rollouts
+                                                                          recorded into RUN/eval_seedS/rollouts)
 
 and writes ``benchmarks/results/act_<preset>_demos<seed>[_vision_only]_scenes<seeds>.json``: the commands, seeds, commit, date,
 machine, load average before and after, training time, and per condition the successes pooled over
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import subprocess
@@ -29,19 +29,10 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from miccheck_data.rollouts import wilson
+
 ROOT = Path(__file__).resolve().parents[1]
 MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion k/n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (round(max(0.0, c - h), 3), round(min(1.0, c + h), 3))
 
 
 def run(cmd: list[str], log: list[dict]) -> None:
@@ -99,9 +90,11 @@ def main(argv=None) -> int:
         n = sum(e["episodes_per_condition"] for e in evals)
         details = [d for e in evals for d in e["details"] if d.get("condition") == cond]
         missed = sum(1 for d in details if not d.get("grasped", True))
-        conditions[cond] = {"success_rate": round(k / n, 3), "successes": k, "episodes": n, "ci95": wilson(k, n),
+        wrong = sum(1 for d in details if d.get("failure") == "wrong_bin")
+        conditions[cond] = {"success_rate": round(k / n, 3), "successes": k, "episodes": n, "ci95": list(wilson(k, n)),
                             "per_scene_set": {str(e["seed"]): e["success_rate"][cond] for e in evals},
-                            "grasp_missed": missed, "wrong_or_failed_after_grasp": n - k - missed}
+                            "grasp_missed": missed, "wrong_or_failed_after_grasp": n - k - missed,
+                            "wrong_bin": wrong, "dropped": n - k - missed - wrong}
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     train_cfg = json.loads((run_dir / "train_config.json").read_text()) if (run_dir / "train_config.json").exists() else {}
     result = {
@@ -113,6 +106,7 @@ def main(argv=None) -> int:
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
         "load_average_before": load_before, "load_average_after": os.getloadavg(),
         "chance": 0.5, "conditions": conditions, "train_config": train_cfg,
+        "rollouts": [e["dataset"] for e in evals],  # the recorded rollouts behind the numbers
     }
     args.results.mkdir(parents=True, exist_ok=True)
     path = args.results / f"{result['name']}.json"

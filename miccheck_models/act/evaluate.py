@@ -68,7 +68,10 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     t0 = time.perf_counter()
     run = Path(run)
     source = load_action_source(run, n_action_steps=n_action_steps, temporal_ensemble=temporal_ensemble)
-    if source is None:
+    if source is None:  # a folder, but not an ACT run: say exactly why
+        from ..run_folder import ACT, read_config
+
+        read_config(run, ACT)
         raise MicCheckError(run, None, "not an ACT run folder")
     out = Path(out) if out else run / f"eval_seed{seed}"
     data = out / "rollouts"
