@@ -109,7 +109,10 @@ def model_card(run: str | Path, repo_id: str, *, license: str = "apache-2.0") ->
         act = cfg.get("act", {})
         fc = cfg.get("feature_config", {})  # format 1 kept the control rate there
         result = _load_json(run / "train_result.json")
-        ev = _load_json(run / "eval_sound_sorting.json")
+        # `miccheck eval act` writes RUN/eval_seed<S>/ (older runs: RUN/): the newest evaluation
+        evals = sorted([*run.glob("eval_sound_sorting.json"), *run.glob("*/eval_sound_sorting.json")],
+                       key=lambda p: p.stat().st_mtime)
+        ev = _load_json(evals[-1]) if evals else {}
         card = ModelCardData(license=license, library_name="miccheck", pipeline_tag="robotics",
                              tags=["miccheck", "robotics", "act", "imitation-learning", "audio"])
         lines = [f"# {repo_id.split('/')[-1]}", "",
