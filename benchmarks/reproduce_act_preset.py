@@ -61,6 +61,8 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "reproduce")
     ap.add_argument("--no-audio", action="store_true", help="the vision-only arm (train act --no-audio): the control")
     ap.add_argument("--run", type=Path, help="a run trained before with this preset, demo seed and arm")
+    ap.add_argument("--eval-out", type=Path, help="folder for the evaluations (default: the run folder): "
+                    "<folder>/eval_seed<S>/ holds each scene set's recorded rollouts and eval_sound_sorting.json")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
              *(["--no-audio"] if args.no_audio else [])], log)
     evals = []
     for s in args.scene_seeds:
-        out = run_dir / f"eval_seed{s}"
+        out = (args.eval_out or run_dir) / f"eval_seed{s}"
         run([*MICCHECK, "eval", "act", str(run_dir), "--sim", "sound-sorting", "--episodes", str(args.episodes),
              "--seed", str(s), "--out", str(out), "--no-video"], log)
         evals.append(json.loads((out / "eval_sound_sorting.json").read_text()))

@@ -107,3 +107,11 @@ def test_eval_act_through_the_simulated_rig(run, tmp_path):
     assert validate_path(ev / "rollouts") == []
     info = subprocess.run([*CLI, "info", str(ev / "rollouts")], capture_output=True, text=True, timeout=120)
     assert info.returncode == 0 and "label condition: has_screw x1, no_screw x1" in info.stdout
+
+
+def test_rollout_prints_the_table_as_json(run, tmp_path, sound_sorting_rig, capsys):
+    assert main(["rollout", str(run), str(tmp_path / "ro"), "--sim", "sound-sorting", "--episodes", "1",
+                 "--seconds", "0.1", "--seed", "4", "--json", "--n-action-steps", "3"]) == 0
+    t = json.loads(capsys.readouterr().out)
+    assert t["episodes"] == 2 and t["policy"]["n_action_steps"] == 3 and t["policy"]["policy"] == "act"
+    assert t["scene_pairs"]["pairs"] == 1 and t["dataset"] == str(tmp_path / "ro")
