@@ -9,9 +9,9 @@ is recorded as an episode.
 The policy comes from the entry-point group ``miccheck.policies`` (ACT: ``miccheck_models.act.rollout:
 load_action_source``), so ``recorders`` never imports a model package. A loader is called as
 ``load(run, n_action_steps=, temporal_ensemble=, mic=, camera_map=, threads=)`` and returns an action
-source (``next_action(observation)``; optional ``reset()``, ``control_rate_hz``, ``audio_rate``,
-``image_size``, ``task``, ``describe()``, ``calls``, ``mean_step_ms``) or None when ``run`` is not its kind
-of run. After recording, the success table of the new episodes (``miccheck_data.rollouts``) is printed.
+source (``next_action(observation)``; optional ``begin_episode(plan, index)`` (the session's episode hook),
+``control_rate_hz``, ``audio_rate``, ``image_size``, ``task``, ``describe()``, ``calls``, ``mean_step_ms``) or
+None when ``run`` is not its kind of run. After recording, the success table of the new episodes (``miccheck_data.rollouts``) is printed.
 """
 from __future__ import annotations
 
@@ -101,11 +101,15 @@ def sound_sorting_rig():
 
 
 def _record_sound_sorting(args, ds, source, rate: float) -> None:
+    """The rig at the policy's control rate, audio rate and image size (what it was trained on)."""
+    rig = {"control_rate_hz": rate}
+    if getattr(source, "audio_rate", None):
+        rig["audio_rate"] = int(source.audio_rate)
+    if getattr(source, "image_size", None):
+        rig["image_size"] = tuple(source.image_size)
     sound_sorting_rig()(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
-                      max_seconds=args.seconds or SOUND_SORTING_SECONDS, control_rate_hz=rate,
-                      audio_rate=getattr(source, "audio_rate", None), image_size=getattr(source, "image_size", None),
-                      labels={"policy": str(args.run), "interaction": "rollout"},
-                      task=getattr(source, "task", "rollout"), status=not args.quiet)
+                        max_seconds=args.seconds or SOUND_SORTING_SECONDS, task=getattr(source, "task", "rollout"),
+                        status=not args.quiet, **rig)
 
 
 def _record_rig(args, ds, source, rate: float) -> list:

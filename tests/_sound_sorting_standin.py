@@ -31,22 +31,22 @@ class _Obs:
         return self._mic(seconds)
 
 
-def run_sound_sorting(dataset, action_source, *, episodes_per_condition, seed, max_seconds=15.0,
-                      control_rate_hz=50.0, audio_rate=48_000, image_size=(96, 128), labels=None, task="rollout",
-                      status=False, conditions=("has_screw", "no_screw")):
+def run_sound_sorting(dataset, action_source, *, episodes_per_condition=10, seed=1000,
+                      conditions=("has_screw", "no_screw"), max_seconds=15.0, status=False, task=None,
+                      image_size=(96, 128), control_rate_hz=50.0, audio_rate=48_000):
+    """The real rig's signature (``**rig_kwargs``: ``control_rate_hz``, ``audio_rate`` here)."""
     from miccheck_data import AudioSpec, CameraSpec, RobotSpec
 
-    audio_rate = audio_rate or 48_000
     max_steps = int(round(max_seconds * control_rate_hz))
     for cond in conditions:
         for i in range(int(episodes_per_condition)):
             sim = SoundSortingSim((seed, i), cond == "has_screw", image_size=image_size,
                                   control_rate_hz=control_rate_hz, audio_rate=audio_rate)
             obs = sim.reset()
-            if hasattr(action_source, "reset"):
-                action_source.reset()
+            action_source.begin_episode(None, i)  # the session's episode hook
             h, w = image_size
-            with dataset.new_episode(task=task, labels={**(labels or {}), "condition": cond, "scene": str(i)},
+            labels = {"task": "sound_sorting", "object": "cap", "interaction": "shake", "condition": cond, "scene": str(i)}
+            with dataset.new_episode(task=task or "sound_sorting", labels=labels,
                                      control_rate_hz=control_rate_hz, robot_type="so101_sim",
                                      audio={"pin_mic": AudioSpec(sample_rate=audio_rate, channels=1)},
                                      cameras={"front": CameraSpec(width=w, height=h, fps=control_rate_hz)},

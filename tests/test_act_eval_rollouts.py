@@ -58,7 +58,7 @@ def test_eval_records_rollouts_and_writes_the_table(run, tmp_path, sound_sorting
     ds = Dataset.open(out / "rollouts")
     assert len(ds) == 4 and validate_path(out / "rollouts") == []
     ep = ds.reader(0)
-    assert ep.labels["policy"] == str(run) and ep.labels["interaction"] == "rollout" and ep.task == "rollout:vision+audio"
+    assert (ep.labels["condition"], ep.labels["scene"], ep.task) == ("has_screw", "0", "rollout:vision+audio")
     assert abs(len(ep.robot) - 15) <= 1  # 0.3 s at the run's 50 Hz
     assert (out / "rollout_has_screw.png").stat().st_size > 0 and (out / "rollout_no_screw.mp4").exists()
     with pytest.raises(MicCheckError, match="already holds 4 recorded rollouts"):

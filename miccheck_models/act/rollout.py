@@ -8,7 +8,7 @@ the entry-point group ``miccheck.policies`` for an action source; this module is
                        threads=None) -> PolicyActionSource | None   (None: the folder is not an ACT run)
 
     source.next_action(observation) -> float32 (joints,) or None    (None: hold, no fresh state or image yet)
-    source.reset()                                                   (call at each episode start)
+    source.begin_episode(plan, index) / source.reset()               (each episode start; the session's hook)
     source.control_rate_hz, source.audio_rate, source.image_size, source.cameras, source.audio_s, source.task
     source.describe() -> dict                                        (JSON: what ran, for labels and results)
     source.calls, source.mean_step_ms                                (actions chosen, mean inference time)
@@ -35,8 +35,9 @@ class PolicyActionSource:
     size, the joint state (with velocities when the run uses them), and the newest ``audio_window_s`` of
     microphone samples *of this episode*, zero-padded at the start (samples older than the episode start
     are cut off by ``elapsed_s``). ``camera_map`` maps the policy's camera names to the rig's (default:
-    same names, or the rig's only camera). Policy and encoder are reset by :meth:`reset`, and also whenever
-    ``elapsed_s`` goes back (a new episode on a session that has no reset hook).
+    same names, or the rig's only camera). Policy and encoder are reset by :meth:`begin_episode` (the
+    session calls it before each episode), and also whenever ``elapsed_s`` goes back (a session without
+    episode hooks).
     """
 
     def __init__(self, policy: ACTPolicy, *, camera_map: dict | None = None, mic: str | None = None,
@@ -73,6 +74,10 @@ class PolicyActionSource:
         self.policy.reset()
         self.encoder.reset()
         self._last_elapsed = None
+
+    def begin_episode(self, plan=None, index: int = 0) -> None:
+        """The recording session's episode hook (``recorders.sources.EpisodeHooks``): :meth:`reset`."""
+        self.reset()
 
     def _episode_audio(self, observation) -> np.ndarray:
         audio = np.asarray(observation.audio(self.mic, self.audio_s))
