@@ -8,8 +8,8 @@ A rollout is an episode like any other; what this module reads of each one:
   the label, the ``outcome`` of an ``outcome`` event, else the ``where`` of the last ``cap_landed``);
 * the episode's ``success`` attribute (the cap rests in the bin its condition asks for; an episode without
   one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
-* events ``grasp`` (the jaws closed on the cap; none: a grasp failure), ``cap_landed`` (its ``where``
-  stands in for a missing ``outcome`` label) and ``rattle_impact`` (screw impacts, counted).
+* label ``grasped`` (``true`` / ``false``), else whether there is a ``grasp`` event (the jaws closed on
+  the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``.
 
 Each failure is one of: ``grasp_missed`` (never held the cap), ``wrong_bin`` (held it, then put it in a bin
 that is not the right one: a wrong decision) or ``dropped`` (held it, ended in no bin). Chance is a
@@ -59,7 +59,8 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
         outcome = str(said[-1]) if said and said[-1] else "none"
     decisions = [e.data.get("bin") for e in events if e.kind == "decision"]
     success = None if ep.success is None else bool(ep.success)
-    grasped = "grasp" in kinds
+    said = labels.get("grasped", "")
+    grasped = said == "true" if said in ("true", "false") else "grasp" in kinds
     failure = None
     if success is False:
         failure = "grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"

@@ -47,6 +47,23 @@ def rollouts(tmp_path):
     return Dataset.open(tmp_path / "ro")
 
 
+def test_a_grasped_label_outranks_the_events(tmp_path):
+    ds = Dataset.create(tmp_path / "ro")
+    add_rollout(ds, "has_screw", 0, outcome="none", success=False, grasp=True)
+    # the rig labels grasped=true/false; such a label wins over the grasp events
+    labels = {"condition": "has_screw", "scene": "1", "outcome": "none", "grasped": "false"}
+
+    def make(**kw):
+        wr = ds.new_episode(**kw)
+        wr.add_event(T0 + 10_000, "grasp")
+        wr.success = False
+        return wr
+
+    write_episode(make, seconds=0.1, size=(8, 8), labels=labels)
+    c = success_table(ds.root)["conditions"]["has_screw"]
+    assert (c["dropped"], c["grasp_missed"]) == (1, 1)
+
+
 def test_wilson_interval_matches_known_values():
     assert wilson(0, 0) == (0.0, 1.0)
     assert wilson(19, 20) == (0.764, 0.991)  # the benchmark's 0.95 [0.76, 0.99]
