@@ -1,4 +1,5 @@
-"""Model subcommands of ``miccheck``: train, eval, classify, demo."""
+"""Model subcommands of ``miccheck``: train, eval, classify, demo (``rollout`` is the recorders'; it finds
+the policy through the ``miccheck.policies`` entry points)."""
 from __future__ import annotations
 
 import time
@@ -54,15 +55,17 @@ def cmd_train_act(args, *, quiet: bool = False) -> int:
 
 
 def cmd_eval_act(args) -> int:
+    """``miccheck eval act RUN --sim sound-sorting``: record the rollouts (``miccheck rollout``), print the table."""
+    from miccheck_data.rollouts import format_table
+
     from .act.evaluate import evaluate_act_sim
 
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
-                         temporal_ensemble=args.temporal_ensemble)
-    for cond, rate in s["success_rate"].items():
-        print(f"  {cond:<10s} success {rate:.2f} ({s['successes'][cond]}/{args.episodes})")
-    print(f"overall {s['overall_success_rate']:.2f} ({s['n_action_steps']} actions per chunk); "
-          f"results: {Path(args.out or args.run) / 'eval_sound_sorting.json'}")
+                         temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds)
+    print(format_table(s["table"]))
+    out = Path(args.out or Path(args.run) / f"eval_seed{args.seed}")
+    print(f"{s['n_action_steps']} actions per chunk; rollouts: {s['dataset']}; results: {out / 'eval_sound_sorting.json'}")
     return 0
 
 
@@ -105,33 +108,6 @@ def cmd_demo(args) -> int:
     print(f"metrics:          {run / 'metrics.json'}")
     print(f"time: synthesis {t1 - t0:.0f} s, training {t2 - t1:.0f} s")
     return 0
-
-
-def _cmd_rollout(args) -> int:
-    from .act.rollout import cmd_rollout
-
-    return cmd_rollout(args)
-
-
-def register_rollout(sub) -> None:
-    p = sub.add_parser("rollout", help="run a trained ACT policy on the follower arm and record it")
-    p.add_argument("run", help="ACT run folder")
-    p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
-    p.add_argument("--episodes", type=positive(int), default=1)
-    p.add_argument("--seconds", type=positive(float), default=10.0)
-    p.add_argument("--rate", type=positive(float), default=None, help="control rate in Hz (default: the policy's)")
-    p.add_argument("--reset-seconds", type=non_negative(float), default=1.0)
-    p.add_argument("--condition", default="", help="label stored with each rollout")
-    p.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
-                   help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
-    p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`)")
-    p.add_argument("--mic-name", default=None)
-    p.add_argument("--sim", action="store_true", help="use the simulated stand-ins")
-    p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd_rollout)
 
 
 def add_train_act_arguments(a) -> None:
@@ -213,17 +189,22 @@ def register(sub) -> None:
     m.add_argument("--out", type=Path)
     m.set_defaults(func=cmd_eval_melcnn)
 
-    a = es.add_parser("act")
+    a = es.add_parser("act", help="closed loop in the simulated sound-sorting rig, recorded as rollouts",
+                      description="Record --episodes rollouts per condition with `miccheck rollout RUN OUT/rollouts "
+                                  "--sim sound-sorting` and print their success table; writes "
+                                  "OUT/eval_sound_sorting.json (OUT default: RUN/eval_seed<SEED>).")
     a.add_argument("run", type=Path)
     a.add_argument("--sim", default="sound-sorting", choices=("sound-sorting",))
     a.add_argument("--episodes", type=positive(int), default=10, help="episodes per condition")
-    a.add_argument("--seed", type=int, default=1000)
-    a.add_argument("--out", type=Path)
+    a.add_argument("--seed", type=int, default=1000, help="scene i of either condition has seed (SEED, i)")
+    a.add_argument("--out", type=Path, help="results folder (default: RUN/eval_seed<SEED>)")
     a.add_argument("--n-action-steps", type=positive(int), default=None,
                    help="actions executed from each chunk before predicting again (default: the run's, set by its preset)")
     a.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
                    help="ACT temporal ensembling (e.g. 0.01): predict every step and average (default: the run's)")
-    a.add_argument("--no-video", action="store_true")
+    a.add_argument("--max-seconds", type=positive(float), default=None,
+                   help="episode length limit (default: the rig's, 15 s)")
+    a.add_argument("--no-video", action="store_true", help="no frame strip and video of each condition's first rollout")
     a.set_defaults(func=cmd_eval_act)
 
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")
@@ -231,8 +212,6 @@ def register(sub) -> None:
     p.add_argument("file", type=Path)
     p.add_argument("--hop", type=positive(float), default=None, help="hop between windows in seconds (default: window length)")
     p.set_defaults(func=cmd_classify)
-
-    register_rollout(sub)
 
     from .hub import register as register_hub
 

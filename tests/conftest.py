@@ -91,3 +91,12 @@ def pty_bus():
     ok, reason = pty_available()
     if not ok:
         pytest.skip(reason)
+
+
+@pytest.fixture
+def sound_sorting_rig():
+    """The simulated sound-sorting rig behind ``miccheck rollout --sim sound-sorting`` / ``eval act``
+    (``recorders.sim.sound_sorting.rig``). Yields the rig function in use."""
+    import recorders.rollout
+
+    yield recorders.rollout.sound_sorting_rig()
