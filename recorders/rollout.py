@@ -93,10 +93,8 @@ def _describe(source) -> dict:
 
 def sound_sorting_rig():
     """``recorders.sim.sound_sorting.rig.run_sound_sorting`` (imported when a rollout needs it)."""
-    try:
-        from .sim.sound_sorting.rig import run_sound_sorting
-    except ImportError as exc:
-        raise RuntimeError(f"--sim sound-sorting: the simulated rig is unavailable ({exc})") from None
+    from .sim.sound_sorting.rig import run_sound_sorting
+
     return run_sound_sorting
 
 

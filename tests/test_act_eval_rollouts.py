@@ -1,11 +1,7 @@
 """`miccheck eval act` is a recorded rollout: `miccheck rollout RUN OUT --sim sound-sorting` through the
-dispatcher, the table computed from the recorded dataset. Where the simulated rig
-(recorders.sim.sound_sorting.rig) is not in the tree, the fixture ``sound_sorting_rig`` puts a stand-in that
-steps the simulator as the old harness did in its place (tests/_sound_sorting_standin.py); the subprocess
-test of the real rig skips then."""
+dispatcher (the simulated rig, recorders.sim.sound_sorting.rig), the table computed from the recorded dataset."""
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -24,14 +20,6 @@ from miccheck_models.act.policy import ACTPolicy
 CLI = [sys.executable, "-m", "miccheck_data.cli"]
 
 
-def _has_rig() -> bool:
-    try:
-        return importlib.util.find_spec("recorders.sim.sound_sorting.rig") is not None
-    except ImportError:
-        return False
-
-
-HAS_RIG = _has_rig()
 
 
 @pytest.fixture(scope="module")
@@ -84,14 +72,6 @@ def test_rollout_refuses_a_folder_no_policy_loads(tmp_path):
     assert out.returncode == 2 and "no miccheck.policies entry point 'nope'" in out.stderr, out.stderr
 
 
-@pytest.mark.skipif(HAS_RIG, reason="the simulated rig is in the tree")
-def test_rollout_says_when_the_rig_is_missing(run, tmp_path):
-    out = subprocess.run([*CLI, "rollout", str(run), str(tmp_path / "ro"), "--sim", "sound-sorting"],
-                         capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2 and "the simulated rig is unavailable" in out.stderr, out.stderr
-
-
-@pytest.mark.skipif(not HAS_RIG, reason="recorders.sim.sound_sorting.rig is not in this tree yet")
 def test_eval_act_through_the_simulated_rig(run, tmp_path):
     ev = tmp_path / "ev"
     out = subprocess.run([*CLI, "eval", "act", str(run), "--episodes", "1", "--seed", "2", "--max-seconds", "0.5",
