@@ -8,25 +8,30 @@ from miccheck_data.cli_types import fraction, int_list, non_negative, positive
 
 
 def cmd_train_melcnn(args) -> int:
+    from .melcnn.report import train_lines
     from .melcnn.train import TrainConfig, model_config_for, train_melcnn
 
     tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
-                     val_fraction=args.val_fraction, label_key=args.label_key, clip=args.clip,
-                     num_workers=args.workers, train_split=args.train_split, val_split=args.val_split,
-                     augment=args.augment)
+                     val_fraction=args.val_fraction, test_fraction=args.test_fraction, group_by=args.group_by,
+                     hold_out=args.hold_out, label_key=args.label_key, clip=args.clip, num_workers=args.workers,
+                     train_split=args.train_split, test_split=args.test_split, augment=not args.no_augment,
+                     balance=not args.no_balance, patience=args.patience or None)
     model_cfg = model_config_for(args.dataset, label_key=args.label_key,
                                  channels=args.channels, kernel_size=args.kernel_size)
     m = train_melcnn(args.dataset, args.out, train_cfg=tc, model_cfg=model_cfg, resume=args.resume)
-    print(f"validation accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
-    print(f"confusion matrix: {Path(args.out) / 'confusion.png'}; metrics: {Path(args.out) / 'metrics.json'}")
+    print("\n".join(train_lines(m)))
+    print(f"confusion matrix (test, shipped model): {Path(args.out) / 'confusion.png'}; "
+          f"metrics: {Path(args.out) / 'metrics.json'}")
     return 0
 
 
 def cmd_eval_melcnn(args) -> int:
+    from .melcnn.report import eval_lines
     from .melcnn.train import evaluate_melcnn
 
-    m = evaluate_melcnn(args.run, args.dataset, split=args.split, all_windows=args.all, out=args.out)
-    print(f"accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
+    m = evaluate_melcnn(args.run, args.dataset, split=args.split, all_windows=args.all, out=args.out,
+                        hold_out=args.hold_out, group_by=args.group_by)
+    print("\n".join(eval_lines(m)))
     for c, r in m["per_class_recall"].items():
         print(f"  {c:>16s} recall {r:.3f}")
     return 0
@@ -167,6 +172,17 @@ def train_act_parser():
     return p
 
 
+def add_split_arguments(p, default: str | None = "episode") -> None:
+    """``--split``, ``--group-by`` and ``--hold-out`` (``miccheck_data.splits``)."""
+    p.add_argument("--split", choices=("episode", "held-out", "manifest", "window"), default=default,
+                   help="episode: whole episodes (or --group-by values) on one side, train:val:test (default); "
+                        "held-out: --hold-out KEY=VALUE is the test side; manifest: the dataset's test split, "
+                        "untouched, validation from its train split; window: the paper's window-level split "
+                        "(overstates accuracy)" + ("" if default else " (default: the run's own split)"))
+    p.add_argument("--group-by", metavar="KEY", help="keep whole values of this label on one side (e.g. speaker, take)")
+    p.add_argument("--hold-out", metavar="KEY=VALUE", help="with --split held-out: the test side (e.g. interaction=drag)")
+
+
 def register(sub) -> None:
     p = sub.add_parser("train", help="train a model from a dataset")
     ts = p.add_subparsers(dest="model", metavar="MODEL")
@@ -178,15 +194,18 @@ def register(sub) -> None:
     m.add_argument("--batch-size", type=positive(int), default=32)
     m.add_argument("--lr", type=positive(float), default=3e-4)
     m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--split", choices=("episode", "window", "manifest"), default="episode",
-                   help="episode: grouped by recording (default); window: the paper's stratified window split; "
-                        "manifest: the dataset's named splits")
-    m.add_argument("--val-fraction", type=fraction, default=0.2)
-    m.add_argument("--train-split", default="train")
-    m.add_argument("--val-split", default="test")
+    add_split_arguments(m)
+    m.add_argument("--val-fraction", type=fraction, default=0.2, help="validation share (of the rest, for held-out/manifest)")
+    m.add_argument("--test-fraction", type=fraction, default=0.2, help="test share (episode and window splits)")
+    m.add_argument("--train-split", default="train", help="manifest split to train (and validate) on")
+    m.add_argument("--test-split", default="test", help="manifest split reported as test, untouched")
     m.add_argument("--label-key", default="object")
     m.add_argument("--clip", action="store_true", help="one window per episode (short clips)")
-    m.add_argument("--augment", action="store_true", help="random time shifts and SpecAugment-style masks")
+    m.add_argument("--no-augment", action="store_true",
+                   help="no waveform augmentation (default: time shift, gain, added noise, mixing)")
+    m.add_argument("--no-balance", action="store_true", help="plain loss (default: class-balanced)")
+    m.add_argument("--patience", type=non_negative(int), default=15,
+                   help="stop after this many epochs without a better validation balanced accuracy (0: never)")
     m.add_argument("--channels", type=int_list, default=(16, 32, 64), help="widths of the three Conv-BN-ReLU blocks")
     m.add_argument("--kernel-size", type=positive(int), default=3)
     m.add_argument("--workers", type=non_negative(int), default=2)
@@ -204,7 +223,7 @@ def register(sub) -> None:
     m = es.add_parser("melcnn")
     m.add_argument("run", type=Path)
     m.add_argument("--dataset", required=True, type=Path)
-    m.add_argument("--split", choices=("episode", "window", "manifest"), help="default: the run's own split")
+    add_split_arguments(m, default=None)
     m.add_argument("--all", action="store_true", help="every window of the dataset")
     m.add_argument("--out", type=Path)
     m.set_defaults(func=cmd_eval_melcnn)

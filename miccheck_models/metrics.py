@@ -7,7 +7,8 @@ import numpy as np
 
 
 def classification_metrics(y_true, y_pred, class_names: list[str]) -> dict:
-    """Accuracy, macro-F1, per-class recall/precision and the row-normalised confusion matrix."""
+    """Accuracy, balanced accuracy (mean recall over the classes present), macro-F1 (over the classes
+    present), per-class recall/precision and the row-normalised confusion matrix."""
     y_true, y_pred = np.asarray(y_true), np.asarray(y_pred)
     k = len(class_names)
     cm = np.zeros((k, k), dtype=np.int64)
@@ -22,6 +23,7 @@ def classification_metrics(y_true, y_pred, class_names: list[str]) -> dict:
     norm = np.divide(cm, support[:, None], out=np.zeros((k, k)), where=support[:, None] > 0)
     return {
         "accuracy": float(tp.sum() / max(1, len(y_true))),
+        "balanced_accuracy": float(recall[present].mean()) if present.any() else 0.0,
         "macro_f1": float(f1[present].mean()) if present.any() else 0.0,
         "n": int(len(y_true)),
         "class_names": list(class_names),
@@ -31,6 +33,33 @@ def classification_metrics(y_true, y_pred, class_names: list[str]) -> dict:
         "confusion_counts": cm.tolist(),
         "confusion_normalized": np.round(norm, 4).tolist(),
     }
+
+
+def chance_metrics(train_labels, test_labels, class_names: list[str]) -> dict:
+    """What guessing scores on ``test_labels``: always the training split's majority class, or a uniform draw.
+
+    Uniform guessing has expected accuracy and balanced accuracy 1/K; the majority class has the
+    test share of that class as accuracy and 1/K (of the classes present) as balanced accuracy.
+    """
+    train_labels, test_labels = np.asarray(train_labels), np.asarray(test_labels)
+    k = len(class_names)
+    counts = np.bincount(train_labels, minlength=k) if len(train_labels) else np.zeros(k, np.int64)
+    majority = int(np.argmax(counts))
+    m = classification_metrics(test_labels, np.full(len(test_labels), majority), class_names)
+    return {"majority": {"class": class_names[majority], "accuracy": m["accuracy"],
+                         "balanced_accuracy": m["balanced_accuracy"], "macro_f1": m["macro_f1"], "n": m["n"]},
+            "uniform": {"accuracy": 1.0 / k, "balanced_accuracy": 1.0 / k, "n": int(len(test_labels))}}
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion k/n (e.g. an accuracy over n windows)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (round(float(max(0.0, c - h)), 4), round(float(min(1.0, c + h)), 4))
 
 
 def plot_confusion(metrics: dict, path: str | Path, title: str = "") -> Path:

@@ -74,6 +74,18 @@ def test_train_eval_classify_end_to_end(tone_dataset, tmp_path):
         assert (run / name).exists(), name
     saved = json.loads((run / "metrics.json").read_text())
     assert saved["split"]["method"] == "episode" and "grouped by episode" in saved["split"]["description"]
+    assert saved["evaluated_on"] == "test" and saved["n"] == saved["split"]["n_test"] > 0
+    sel, last = saved["cnn"]["selected"], saved["cnn"]["last_epoch"]
+    assert 1 <= sel["epoch"] <= last["epoch"] <= 6 and "validation" in sel["rule"]
+    history = json.loads((run / "history.json").read_text())
+    assert sel["val"]["balanced_accuracy"] == pytest.approx(max(history["val_balanced_accuracy"]))
+    for r in (sel["test"], last["test"], saved["linear"]["test"], saved["linear"]["val"]):
+        lo, hi = r["accuracy_ci95"]
+        assert lo <= r["accuracy"] <= hi and r["n"] > 0
+    assert saved["chance"]["uniform"]["accuracy"] == pytest.approx(1 / 3)
+    assert saved["shipped"] in ("cnn", "linear")
+    shipped_test = sel["test"] if saved["shipped"] == "cnn" else saved["linear"]["test"]
+    assert saved["accuracy"] == shipped_test["accuracy"]  # the top level is the shipped model on test
     assert set(saved["class_names"]) == {"glass_cup", "wooden_table", "blank"} and saved["class_names"][-1] == "blank"
     assert m["accuracy"] >= 0.9, m  # three acoustically distinct classes
     ev = evaluate_melcnn(run, tone_dataset.root, out=tmp_path / "ev", num_workers=0)
@@ -104,3 +116,111 @@ def test_window_split_reported(tone_dataset, tmp_path):
     m = train_melcnn(tone_dataset.root, tmp_path / "w", train_cfg=TrainConfig(epochs=1, num_workers=0, split="window"),
                      progress=False)
     assert m["split"]["method"] == "window" and "window-level" in m["split"]["description"]
+    assert "paper" in m["split"]["description"]
+
+
+def test_linear_baseline_is_shipped_when_the_cnn_does_not_beat_it(tone_dataset, tmp_path):
+    """One epoch of CNN against a fitted baseline on classes a mean spectrum separates: the run ships the
+    baseline, says so, and `miccheck classify` / from_pretrained / eval use it through the same path."""
+    from miccheck_models.melcnn.linear import LogMelLinear
+
+    run = tmp_path / "run"
+    cli = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "train", "melcnn", "--dataset", str(tone_dataset.root),
+                          "--out", str(run), "--epochs", "1", "--workers", "0", "--seed", "2"],
+                         capture_output=True, text=True, timeout=300)
+    assert cli.returncode == 0, cli.stderr
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["cnn"]["selected"]["val"]["balanced_accuracy"] <= m["linear"]["val"]["balanced_accuracy"] == 1.0
+    assert m["shipped"] == "linear" and m["accuracy"] == m["linear"]["test"]["accuracy"]
+    assert json.loads((run / "config.json").read_text())["classifier"] == "linear"
+    assert "does not beat the linear baseline on validation" in cli.stdout
+    for line in cli.stdout.splitlines():  # every accuracy printed names its split
+        if "accuracy" in line and "validation" not in line:
+            assert "test" in line, line
+    assert "chance, test" in cli.stdout and "split: grouped by episode" in cli.stdout
+    model = MelCNN.from_pretrained(run)
+    assert isinstance(model, LogMelLinear) and isinstance(MelCNN.from_pretrained(run / "cnn"), MelCNN)
+    rng = np.random.default_rng(9)
+    sf.write(tmp_path / "x.wav", np.concatenate([_tone("blank", rng, SR), _tone("wooden_table", rng, SR)]), SR,
+             subtype="PCM_16")
+    assert [w["label"] for w in classify_file(run, tmp_path / "x.wav")] == ["blank", "wooden_table"]
+    cli = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "classify", str(run), str(tmp_path / "x.wav")],
+                         capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0 and "wooden_table" in cli.stdout, cli.stderr
+    ev = evaluate_melcnn(run, tone_dataset.root, out=tmp_path / "ev", num_workers=0)
+    assert ev["shipped"] == "linear" and ev["accuracy"] == pytest.approx(m["accuracy"])
+    assert set(ev["models"]) == {"cnn", "linear"} and ev["n"] == m["n"]
+
+
+def _speaker_clips(root, counts: dict, speakers: int, seconds: float = 0.5):
+    """Short imbalanced clips (``counts[class]`` per speaker), each speaker with its own pitch offset."""
+    ds = Dataset.create(root)
+    rng = np.random.default_rng(1)
+    n = int(seconds * SR)
+    t = np.arange(n) / SR
+    base = {"low": 300.0, "mid": 900.0, "high": 2500.0}
+    with ds.deferred():
+        for s in range(speakers):
+            for c, k in counts.items():
+                for take in range(k):
+                    f = base[c] * (1 + 0.08 * s) * rng.uniform(0.95, 1.05)
+                    x = 0.3 * np.sin(2 * np.pi * f * t) * np.hanning(n) + 0.01 * rng.normal(size=n)
+                    with ds.new_episode(labels={"object": c, "speaker": f"spk{s}", "take": str(take)},
+                                        audio={"mic": AudioSpec(SR, 1)}) as w:
+                        w.append_audio("mic", (x * 32767).astype(np.int16)[:, None], T0)
+    return Dataset.open(root)
+
+
+def test_small_imbalanced_set_grouped_by_speaker_with_the_default_recipe(tmp_path):
+    """The shape of a user's first data set (3x imbalance, a few speakers), trained with the defaults:
+    no speaker on two sides, balanced accuracy and macro-F1 beside accuracy, chance beside them."""
+    ds = _speaker_clips(tmp_path / "spk", {"low": 6, "mid": 4, "high": 2}, speakers=5)
+    run = tmp_path / "run"
+    m = train_melcnn(ds.root, run, train_cfg=TrainConfig(epochs=8, num_workers=0, clip=True, group_by="speaker",
+                                                         patience=3), progress=False)
+    from miccheck_models.melcnn.train import make_view
+
+    view = make_view(ds, MelCNN.from_pretrained(run).config, clip=True)
+    split = view.split("episode", group_by="speaker", seed=0)
+    speakers = {side: {view.episodes[e].labels["speaker"] for e in view.episode_index[getattr(split, side)]}
+                for side in ("train", "val", "test")}
+    assert [len(speakers[s]) for s in ("train", "val", "test")] == [3, 1, 1]
+    assert not speakers["train"] & speakers["test"] and not speakers["val"] & speakers["test"]
+    assert m["split"]["group_by"] == "speaker" and m["n"] == 12  # one speaker's 6 + 4 + 2 clips
+    assert m["chance"]["majority"]["class"] == "low" and m["chance"]["majority"]["accuracy"] == pytest.approx(0.5)
+    assert m["chance"]["majority"]["balanced_accuracy"] == pytest.approx(1 / 3)
+    assert m["linear"]["test"]["balanced_accuracy"] > 0.9  # three pitches far apart
+    assert m["balanced_accuracy"] >= m["chance"]["majority"]["balanced_accuracy"] + 0.3
+    assert m["augment"] and m["balance"] and m["epochs_run"] <= 8
+
+
+def test_waveform_augmentation_is_seeded_and_mixes_targets():
+    from miccheck_models.melcnn.augment import WaveAugment
+
+    x = torch.zeros(6, 1, 1000)
+    x[:, 0, 500] = 0.5
+    y = torch.tensor([0, 1, 2, 0, 1, 2])
+    aug = WaveAugment(mix_p=1.0)
+    a, ta = aug(x, y, 3, torch.Generator().manual_seed(0))
+    b, tb = aug(x, y, 3, torch.Generator().manual_seed(0))
+    assert torch.equal(a, b) and torch.equal(ta, tb)
+    assert a.shape == x.shape and ta.shape == (6, 3)
+    assert torch.allclose(ta.sum(1), torch.ones(6)) and (ta.max(1).values >= 0.5).all()
+    assert not torch.equal(a, x) and a.abs().max() <= 1.0
+    plain, t = WaveAugment(max_shift=0.0, gain_db=0.0, noise_p=0.0, mix_p=0.0)(x, y, 3, torch.Generator())
+    assert torch.equal(plain, x) and torch.equal(t.argmax(1), y)
+    shifted, _ = WaveAugment(gain_db=0.0, noise_p=0.0, mix_p=0.0)(x, y, 3, torch.Generator().manual_seed(1))
+    peaks = shifted[:, 0].abs().argmax(-1)
+    assert ((peaks - 500).abs() <= 100).all() and (peaks != 500).any()  # within 10% of the window
+
+
+def test_balanced_metrics_and_chance():
+    from miccheck_models.metrics import chance_metrics, wilson_interval
+
+    m = classification_metrics([0, 0, 0, 0, 1, 1], [0, 0, 0, 0, 0, 1], ["a", "b"])
+    assert m["accuracy"] == pytest.approx(5 / 6) and m["balanced_accuracy"] == pytest.approx(0.75)
+    c = chance_metrics([0, 0, 0, 1], [0, 1, 1, 1], ["a", "b"])
+    assert c["majority"]["class"] == "a" and c["majority"]["accuracy"] == pytest.approx(0.25)
+    assert c["majority"]["balanced_accuracy"] == pytest.approx(0.5) and c["uniform"]["accuracy"] == 0.5
+    lo, hi = wilson_interval(19, 20)
+    assert (lo, hi) == pytest.approx((0.7639, 0.9911), abs=1e-3)  # the closed-loop results' 19/20

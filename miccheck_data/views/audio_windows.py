@@ -19,8 +19,8 @@ spreads the STFT over the workers' cores.
 Example::
 
     view = AudioWindows("data/materials", window=WindowSpec(1.0))
-    split = view.split("episode", val_fraction=0.2, seed=0)   # default: grouped by episode
-    train, val = view.subset(split.train), view.subset(split.val)
+    split = view.split("episode", seed=0)   # default: grouped by episode, train:val:test 60:20:20
+    train, val, test = view.subset(split.train), view.subset(split.val), view.subset(split.test)
     x, y = view[0]            # torch.int16 (1, 48000), int
     view.classes[y]           # 'glass_cup'
     mels = AudioWindows("data/materials", features=LogMelConfig.classification())
@@ -28,41 +28,17 @@ Example::
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 from torch.utils.data import Dataset as TorchDataset, Subset
 
 from ..errors import DatasetError
 from ..features import LogMel, LogMelConfig, mono_float
+from ..splits import SPLIT_METHODS, Split, split_windows  # noqa: F401 (Split is part of this view's API)
 from ..windowing import WindowSpec
 from ._source import resolve_episodes
 
 BLANK = "blank"
-SPLIT_METHODS = ("episode", "window", "manifest")
-
-
-@dataclass(frozen=True)
-class Split:
-    """Train/validation window indices and how they were made (report this beside any number)."""
-
-    train: list
-    val: list
-    method: str
-    seed: int
-    val_fraction: float
-
-    def describe(self) -> str:
-        if self.method == "manifest":
-            return f"manifest split ({len(self.train)} train / {len(self.val)} val windows)"
-        kind = "grouped by episode" if self.method == "episode" else "window-level stratified (paper)"
-        return (f"{kind}, {1 - self.val_fraction:.0%}:{self.val_fraction:.0%}, seed {self.seed} "
-                f"({len(self.train)} train / {len(self.val)} val windows)")
-
-    def to_dict(self) -> dict:
-        return {"method": self.method, "seed": self.seed, "val_fraction": self.val_fraction,
-                "n_train": len(self.train), "n_val": len(self.val), "description": self.describe()}
 
 
 class AudioWindows(TorchDataset):
@@ -201,52 +177,28 @@ class AudioWindows(TorchDataset):
         labels = self.labels if indices is None else self.labels[np.asarray(indices, dtype=np.int64)]
         return {c: int((labels == k).sum()) for k, c in enumerate(self.classes)}
 
-    def split(self, method: str = "episode", *, val_fraction: float = 0.2, seed: int = 0,
-              train_split: str = "train", val_split: str = "test", dataset=None) -> Split:
-        """Deterministic train/validation split.
+    def split(self, method: str = "episode", *, val_fraction: float = 0.2, test_fraction: float = 0.2, seed: int = 0,
+              group_by: str | None = None, hold_out: str | None = None, train_split: str = "train",
+              test_split: str = "test", dataset=None) -> Split:
+        """Deterministic train / validation / test split of this view's windows (``miccheck_data.splits``).
 
-        ``episode`` (default): stratified by the episode's label, whole
-        episodes on one side only. ``window``: the paper's stratified
-        window-level split (adjacent windows of a recording land on both
-        sides, which overstates accuracy). ``manifest``: the dataset's named
-        splits (e.g. FSDD's official train/test).
+        ``episode`` (default): whole episodes (or whole values of label ``group_by``) on one side,
+        stratified by class. ``held-out``: ``hold_out="KEY=VALUE"`` episodes are the test side.
+        ``manifest``: the dataset's ``test_split`` is the test side, untouched; validation comes from
+        ``train_split``. ``window``: the paper's stratified window-level split (adjacent windows of a
+        recording on both sides, which overstates accuracy).
         """
-        if method not in SPLIT_METHODS:
-            raise ValueError(f"split method must be one of {SPLIT_METHODS}, got {method!r}")
-        rng = np.random.default_rng(seed)
-        if method == "window":
-            val = []
-            for k in range(len(self.classes)):
-                idx = np.flatnonzero(self.labels == k)
-                rng.shuffle(idx)
-                val += idx[: int(round(val_fraction * len(idx)))].tolist()
-            val_set = set(val)
-        elif method == "episode":
-            by_label: dict[str, list[int]] = {}
-            for e, ep in enumerate(self.episodes):
-                by_label.setdefault(ep.labels.get(self.label_key, ""), []).append(e)
-            val_eps = set()
-            for label in sorted(by_label):
-                eps = np.array(by_label[label])
-                rng.shuffle(eps)
-                n_val = int(round(val_fraction * len(eps))) if len(eps) > 1 else 0
-                val_eps.update(eps[: max(n_val, 1 if len(eps) > 1 else 0)].tolist())
-            val_set = set(np.flatnonzero(np.isin(self.episode_index, list(val_eps))).tolist())
-        else:
+        manifest = None
+        if method == "manifest":
             if dataset is None:
                 raise DatasetError(None, "split", "a manifest split needs the Dataset (dataset=...)")
-            splits = dataset.manifest["splits"]
-            for name in (train_split, val_split):
-                if name not in splits:
-                    raise DatasetError(dataset.root, f"splits/{name}", "no such split in the manifest")
-            val_ids = set(splits[val_split])
-            train_ids = set(splits[train_split])
-            ids = np.array([ep.episode_id for ep in self.episodes])[self.episode_index]
-            val_set = set(np.flatnonzero(np.isin(ids, list(val_ids))).tolist())
-            train = np.flatnonzero(np.isin(ids, list(train_ids))).tolist()
-            return Split(train, sorted(val_set), method, seed, val_fraction)
-        train = [i for i in range(len(self)) if i not in val_set]
-        return Split(train, sorted(val_set), method, seed, val_fraction)
+            manifest = dataset.manifest.get("splits", {})
+        return split_windows(method, window_episode=self.episode_index, window_labels=self.labels,
+                             episode_labels=[dict(ep.labels) for ep in self.episodes],
+                             episode_ids=[ep.episode_id for ep in self.episodes], label_key=self.label_key,
+                             seed=seed, val_fraction=val_fraction, test_fraction=test_fraction, group_by=group_by,
+                             hold_out=hold_out, manifest_splits=manifest, train_split=train_split,
+                             test_split=test_split, root=getattr(dataset, "root", None))
 
     def subset(self, indices) -> Subset:
         return Subset(self, list(indices))

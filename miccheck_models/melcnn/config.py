@@ -19,6 +19,9 @@ class MelCNNConfig:
     freq_bands: int = 4  # the adaptive average pool keeps this many Mel bands (1 = global pooling)
     dropout: float = 0.2
     label_key: str = "object"
+    # Which classifier a run folder holds: "cnn" (this network) or "linear" (LogMelLinear, the baseline
+    # that `train melcnn` ships instead when the CNN does not beat it on validation).
+    classifier: str = "cnn"
     blank_label: str = "blank"
 
     @property

@@ -60,24 +60,45 @@ class MelCNN(nn.Module):
     # --------------------------------------------------------- save / load
     def save_pretrained(self, folder: str | Path) -> Path:
         """``config.json`` + ``model.safetensors`` (weights, BN statistics and feature normalisation)."""
-        from safetensors.torch import save_file
-
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / "config.json").write_text(json.dumps({"model": "miccheck-melcnn", **self.config.to_dict()}, indent=1))
-        state = {k: v.contiguous() for k, v in self.state_dict().items()}
-        save_file(state, str(folder / "model.safetensors"))
-        return folder
+        return save_classifier(self, folder)
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, map_location: str = "cpu") -> "MelCNN":
-        """The model saved in a run folder; ``MicCheckError`` for a missing, damaged or other kind of run."""
+        """The classifier saved in a run folder; ``MicCheckError`` for a missing, damaged or other kind of run.
+
+        A run whose ``config.json`` says ``"classifier": "linear"`` holds the linear baseline
+        (``LogMelLinear``, same interface: waveform -> logits) and loads as one.
+        """
         from ..run_folder import MELCNN, built, load_tensors, loaded, read_config
 
         folder = Path(folder)
         d = dict(read_config(folder, MELCNN))
         d.pop("model", None)
-        model = built(folder / "config.json", "Mel-CNN", lambda: cls(MelCNNConfig.from_dict(d)))
+        config = built(folder / "config.json", "Mel-CNN", lambda: MelCNNConfig.from_dict(d))
+        if config.classifier == "linear":
+            from .linear import LogMelLinear
+
+            make = LogMelLinear
+        elif config.classifier == "cnn":
+            make = cls
+        else:
+            from miccheck_data.errors import MicCheckError
+
+            raise MicCheckError(folder / "config.json", "classifier", f"unknown classifier {config.classifier!r}")
+        model = built(folder / "config.json", "Mel-CNN", lambda: make(config))
         state = load_tensors(folder / "model.safetensors", device=map_location)
         loaded(folder / "model.safetensors", lambda: model.load_state_dict(state))
         return model.eval()
+
+
+def save_classifier(model: nn.Module, folder: str | Path) -> Path:
+    """Write ``model`` (a MelCNN or LogMelLinear, with its ``config``) as a run folder's ``config.json`` +
+    ``model.safetensors``."""
+    from safetensors.torch import save_file
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "config.json").write_text(json.dumps({"model": "miccheck-melcnn", **model.config.to_dict()}, indent=1))
+    state = {k: v.contiguous() for k, v in model.state_dict().items()}
+    save_file(state, str(folder / "model.safetensors"))
+    return folder

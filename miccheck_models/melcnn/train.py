@@ -1,19 +1,28 @@
-"""Train and evaluate the Mel-CNN from an AudioWindows view.
+"""Train the Mel-CNN from an AudioWindows view, on a split that never selects on what it reports.
 
-Log-Mel features are deterministic, so they are computed once per window and
-cached (batched, in DataLoader workers); training then runs on the cached
-features. The run folder holds everything a user looks at or needs to reuse:
+The windows are split train / validation / test (``miccheck_data.splits``; grouped by episode by
+default). The CNN trains on the training side, with class-balanced loss and waveform augmentation
+(``augment.WaveAugment``, features recomputed per batch; without augmentation, log-Mel features
+are computed once and cached); the checkpoint is the epoch with the best **validation** balanced
+accuracy, and training stops early when that has not improved for ``patience`` epochs. A linear
+baseline (``linear.LogMelLinear``) is fitted on the same training side. The figures are measured
+once, on **test**: the chosen checkpoint, the last epoch, the baseline and chance. When the CNN does
+not beat the baseline on validation, the baseline is the model the run ships.
 
-    config.json, model.safetensors   best checkpoint by validation accuracy (from_pretrained)
+    config.json, model.safetensors   the shipped classifier (config "classifier": "cnn" or "linear";
+                                     MelCNN.from_pretrained and `miccheck classify` load either)
+    cnn/, linear/                    the CNN checkpoint chosen on validation; the linear baseline
     checkpoint.pt                    last epoch: model, optimiser, history, for --resume
-    train_config.json                the training settings
-    history.json, curves.png         loss and accuracy per epoch
-    metrics.json, confusion.png      validation metrics of the best checkpoint, and which split
+    train_config.json                the training settings and the split
+    history.json, curves.png         loss and accuracy per epoch (train and validation; never test)
+    metrics.json, confusion.png      test metrics of the shipped model, and beside them the CNN's
+                                     (chosen and last epoch), the baseline's and chance
 """
 from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,13 +33,15 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from miccheck_data import Dataset
-from miccheck_data.features import LogMelConfig
+from miccheck_data.features import LogMelConfig, mono_float
 from miccheck_data.progress import progress_bar
 from miccheck_data.views import AudioWindows
 from miccheck_data.windowing import WindowSpec
 
-from ..metrics import classification_metrics, plot_confusion, plot_curves
+from ..metrics import chance_metrics, classification_metrics, plot_confusion, plot_curves, wilson_interval
+from .augment import WaveAugment
 from .config import MelCNNConfig
+from .linear import balanced_accuracy, class_weights, fit_linear
 from .model import MelCNN
 
 
@@ -41,15 +52,29 @@ class TrainConfig:
     lr: float = 3e-4
     weight_decay: float = 0.0
     seed: int = 0
-    split: str = "episode"  # "episode" (grouped, default), "window" (paper), "manifest"
+    split: str = "episode"  # "episode" (grouped, default), "held-out", "manifest", "window" (paper)
     val_fraction: float = 0.2
+    test_fraction: float = 0.2  # episode and window splits; held-out and manifest splits name their test side
+    group_by: str | None = None  # label kept whole on one side (e.g. "speaker"); None: the episode
+    hold_out: str | None = None  # "KEY=VALUE": the test side of the held-out split
     train_split: str = "train"  # manifest split names
-    val_split: str = "test"
+    test_split: str = "test"
     num_workers: int = 2
     label_key: str = "object"
     clip: bool = False
-    augment: bool = False  # random time shift + one time and one Mel-band mask per training example
+    augment: bool = True  # waveform time shift, gain, noise and mixing (augment.WaveAugment)
+    balance: bool = True  # class-balanced loss (weights n / (K n_k) from the training side)
+    patience: int | None = 15  # stop after this many epochs without a better validation score
+    baseline: bool = True  # fit the linear baseline; ship it when the CNN does not beat it on validation
     device: str = "cpu"
+
+    def split_kwargs(self) -> dict:
+        return {"val_fraction": self.val_fraction, "test_fraction": self.test_fraction, "seed": self.seed,
+                "group_by": self.group_by, "hold_out": self.hold_out, "train_split": self.train_split,
+                "test_split": self.test_split}
+
+
+SELECTION = "the epoch with the best validation balanced accuracy"
 
 
 def default_features(sample_rate: int) -> LogMelConfig:
@@ -100,8 +125,27 @@ def compute_features(model: MelCNN, view, indices, *, batch_size: int = 64, num_
     return torch.cat(feats), torch.cat(labels)
 
 
+def load_waveforms(view, indices, *, batch_size: int = 64, num_workers: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    """The int16 windows (n, channels, samples) and labels for ``indices`` (kept for augmentation)."""
+    loader = DataLoader(view.subset(indices), batch_size=batch_size, num_workers=num_workers, shuffle=False)
+    xs, ys = [], []
+    for x, y in progress_bar(loader, desc="read (train)", leave=False, unit="batch"):
+        xs.append(x)
+        ys.append(y)
+    if not xs:
+        return torch.zeros(0, view.channels, view.n_samples, dtype=torch.int16), torch.zeros(0, dtype=torch.long)
+    return torch.cat(xs), torch.cat(ys)
+
+
 @torch.no_grad()
-def predict(model: MelCNN, feats: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+def logmel_batches(model, waves: torch.Tensor, batch_size: int = 128) -> torch.Tensor:
+    """Un-normalised log-Mel of waveforms (n, channels, samples), in batches."""
+    out = [model.frontend.logmel_of(waves[i:i + batch_size]) for i in range(0, len(waves), batch_size)]
+    return torch.cat(out) if out else torch.zeros(0)
+
+
+@torch.no_grad()
+def predict(model, feats: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
     """Class probabilities for un-normalised log-Mel features."""
     model.eval()
     out = [torch.softmax(model.classify_features(model.frontend.norm(feats[i:i + batch_size])), -1)
@@ -109,31 +153,43 @@ def predict(model: MelCNN, feats: torch.Tensor, batch_size: int = 256) -> torch.
     return torch.cat(out) if out else torch.zeros(0, model.config.n_classes)
 
 
-def augment_features(x: torch.Tensor, gen: torch.Generator, *, max_shift: float = 0.1,
-                     time_mask: float = 0.1, freq_mask: float = 0.15) -> torch.Tensor:
-    """SpecAugment-style augmentation of un-normalised log-Mel (B, 1, n_mels, frames), on a copy.
 
-    A random circular time shift (up to ``max_shift`` of the window) moves events within the
-    window; one time band and one Mel band per example are set to the example's floor.
-    """
-    b, _, n_mels, n_frames = x.shape
-    out = x.clone()
-    shifts = torch.randint(-int(max_shift * n_frames), int(max_shift * n_frames) + 1, (b,), generator=gen)
-    floor = x.amin(dim=(1, 2, 3))
-    for i in range(b):
-        out[i] = torch.roll(out[i], int(shifts[i]), dims=-1)
-        t = int(torch.randint(0, max(1, int(time_mask * n_frames)) + 1, (1,), generator=gen))
-        t0 = int(torch.randint(0, n_frames - t + 1, (1,), generator=gen))
-        f = int(torch.randint(0, max(1, int(freq_mask * n_mels)) + 1, (1,), generator=gen))
-        f0 = int(torch.randint(0, n_mels - f + 1, (1,), generator=gen))
-        out[i, :, :, t0:t0 + t] = floor[i]
-        out[i, :, f0:f0 + f, :] = floor[i]
-    return out
+
+def scored(model, feats: torch.Tensor, labels: torch.Tensor, class_names: list[str]) -> dict:
+    """``classification_metrics`` of ``model`` on un-normalised log-Mel ``feats``, with the accuracy's 95% Wilson interval."""
+    y = labels.cpu().numpy()
+    pred = predict(model, feats).argmax(-1).cpu().numpy() if len(feats) else np.zeros(0, np.int64)
+    m = classification_metrics(y, pred, class_names)
+    m["correct"] = int((pred == y).sum())
+    m["accuracy_ci95"] = wilson_interval(m["correct"], m["n"])
+    return m
+
+
+def brief(m: dict) -> dict:
+    """The headline numbers of a ``scored`` result."""
+    return {k: m[k] for k in ("accuracy", "accuracy_ci95", "balanced_accuracy", "macro_f1", "correct", "n")}
+
+
+def _soft_cross_entropy(logits: torch.Tensor, target: torch.Tensor, weight: torch.Tensor | None) -> torch.Tensor:
+    """Cross-entropy against soft targets (B, K), class-weighted like ``nn.CrossEntropyLoss(weight=...)``."""
+    logp = torch.log_softmax(logits, -1)
+    if weight is None:
+        return -(target * logp).sum(-1).mean()
+    wt = target * weight
+    return -(wt * logp).sum() / wt.sum().clamp(min=1e-12)
+
+
+def _empty_side(ds, split, side: str):
+    from miccheck_data.errors import DatasetError
+
+    raise DatasetError(ds.root, "split", f"no {side} windows in the split: {split.describe()} "
+                                         "(record more episodes, or lower the fractions)")
 
 
 def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = None,
                  model_cfg: MelCNNConfig | None = None, resume: bool = False, progress: bool = True) -> dict:
-    """Train on ``dataset`` (folder or Dataset) into run folder ``out``; returns the validation metrics."""
+    """Train on ``dataset`` (folder or Dataset) into run folder ``out``; returns the metrics (also in
+    ``metrics.json``): the shipped model's on the test side at the top level, the rest beside them."""
     tc = train_cfg or TrainConfig()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -151,41 +207,52 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
                            f"only one class ({', '.join(map(repr, view.classes)) or 'none'}) in {len(view)} windows: "
                            "a classifier needs at least two (record or import another object, or blank takes)")
     model_cfg.class_names = list(view.classes)
-    split = view.split(tc.split, val_fraction=tc.val_fraction, seed=tc.seed,
-                       train_split=tc.train_split, val_split=tc.val_split, dataset=ds)
-    if not split.train or not split.val:
-        from miccheck_data.errors import DatasetError
-
-        raise DatasetError(ds.root, "split", f"empty side in split: {split.describe()}")
+    names, k = model_cfg.class_names, len(model_cfg.class_names)
+    split = view.split(tc.split, dataset=ds, **tc.split_kwargs())
+    for side in ("train", "val", "test"):
+        if not getattr(split, side):
+            _empty_side(ds, split, side)
     model = MelCNN(model_cfg).to(tc.device)
 
     t0 = time.perf_counter()
-    x_tr, y_tr = compute_features(model, view, split.train, num_workers=tc.num_workers, desc="features (train)")
+    if tc.augment:
+        waves, y_tr = load_waveforms(view, split.train, num_workers=tc.num_workers)
+        x_tr = logmel_batches(model, waves)
+    else:
+        waves = None
+        x_tr, y_tr = compute_features(model, view, split.train, num_workers=tc.num_workers, desc="features (train)")
     x_va, y_va = compute_features(model, view, split.val, num_workers=tc.num_workers, desc="features (val)")
+    x_te, y_te = compute_features(model, view, split.test, num_workers=tc.num_workers, desc="features (test)")
     feature_s = time.perf_counter() - t0
     model.frontend.norm.fit([x_tr])  # statistics from the training split only
-    x_tr, x_va = x_tr.to(tc.device), x_va.to(tc.device)
-    y_tr, y_va = y_tr.to(tc.device), y_va.to(tc.device)
+    x_tr, x_va, y_tr, y_va = x_tr.to(tc.device), x_va.to(tc.device), y_tr.to(tc.device), y_va.to(tc.device)
+    weight = class_weights(y_tr.cpu(), k).to(tc.device) if tc.balance else None
 
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    history = {"epoch": [], "train_loss": [], "val_loss": [], "train_accuracy": [], "val_accuracy": []}
-    best_acc, start_epoch = -1.0, 0
+    history = {"epoch": [], "train_loss": [], "val_loss": [], "train_accuracy": [], "val_accuracy": [],
+               "val_balanced_accuracy": []}
+    best_score, best_epoch, start_epoch, since_best = -1.0, 0, 0, 0
     ckpt_path = out / "checkpoint.pt"
     if resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=tc.device, weights_only=False)
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
-        history, best_acc, start_epoch = ckpt["history"], ckpt["best_acc"], ckpt["epoch"]
+        history, start_epoch = ckpt["history"], ckpt["epoch"]
+        best_score, best_epoch, since_best = ckpt.get("best_score", -1.0), ckpt.get("best_epoch", 0), ckpt.get("since_best", 0)
         torch.set_rng_state(ckpt["rng"])
+    augment = WaveAugment()
     (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "split": split.to_dict(),
-                                                       "dataset": str(ds.root)}, indent=1))
-    loss_fn = nn.CrossEntropyLoss()
+                                                       "augment": augment.to_dict() if tc.augment else None,
+                                                       "selection": SELECTION, "dataset": str(ds.root)}, indent=1))
     gen = torch.Generator().manual_seed(tc.seed + start_epoch)
     n = len(x_tr)
-    train_windows = 0
+    train_windows, stopped_early = 0, False
     t_train = time.perf_counter()
     bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
     for epoch in bar:
+        if tc.patience is not None and since_best >= tc.patience:
+            stopped_early = True
+            break
         model.train()
         perm = torch.randperm(n, generator=gen)
         total, correct, loss_sum = 0, 0, 0.0
@@ -193,10 +260,15 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             idx = perm[i:i + tc.batch_size]
             if len(idx) < 2:  # BatchNorm needs more than one example
                 continue
-            batch = augment_features(x_tr[idx], gen) if tc.augment else x_tr[idx]
-            feats = model.frontend.norm(batch)
-            logits = model.classify_features(feats)
-            loss = loss_fn(logits, y_tr[idx])
+            if waves is not None:
+                wave, target = augment(mono_float(waves[idx]), y_tr[idx].cpu(), k, gen)
+                with torch.no_grad():
+                    batch = model.frontend.logmel_of(wave.to(tc.device))
+                target = target.to(tc.device)
+            else:
+                batch, target = x_tr[idx], nn.functional.one_hot(y_tr[idx], k).float()
+            logits = model.classify_features(model.frontend.norm(batch))
+            loss = _soft_cross_entropy(logits, target, weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -204,102 +276,64 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             correct += int((logits.argmax(-1) == y_tr[idx]).sum())
             total += len(idx)
         train_windows += total
-        model.eval()
-        with torch.no_grad():
-            probs = predict(model, x_va)
-            val_loss = float(nn.functional.nll_loss(torch.log(probs + 1e-12), y_va))
-            val_acc = float((probs.argmax(-1) == y_va).float().mean())
+        probs = predict(model, x_va)
+        pred = probs.argmax(-1)
+        val_score = balanced_accuracy(y_va, pred, k)
         history["epoch"].append(epoch + 1)
         history["train_loss"].append(loss_sum / max(total, 1))
-        history["val_loss"].append(val_loss)
+        history["val_loss"].append(float(nn.functional.nll_loss(torch.log(probs + 1e-12), y_va, weight=weight)))
         history["train_accuracy"].append(correct / max(total, 1))
-        history["val_accuracy"].append(val_acc)
-        if val_acc > best_acc:
-            best_acc = val_acc
-            model.save_pretrained(out)
+        history["val_accuracy"].append(float((pred == y_va).float().mean()))
+        history["val_balanced_accuracy"].append(val_score)
+        if val_score > best_score:
+            best_score, best_epoch, since_best = val_score, epoch + 1, 0
+            model.save_pretrained(out / "cnn")
+        else:
+            since_best += 1
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,
-                    "best_acc": best_acc, "epoch": epoch + 1, "rng": torch.get_rng_state()}, ckpt_path)
-        bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}", val_acc=f"{val_acc:.3f}", best=f"{best_acc:.3f}")
+                    "best_score": best_score, "best_epoch": best_epoch, "since_best": since_best,
+                    "epoch": epoch + 1, "rng": torch.get_rng_state()}, ckpt_path)
+        bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}", val_bal_acc=f"{val_score:.3f}", best=f"{best_score:.3f}")
     train_s = time.perf_counter() - t_train
 
-    best = MelCNN.from_pretrained(out).to(tc.device)
-    probs = predict(best, x_va)
-    metrics = classification_metrics(y_va.cpu().numpy(), probs.argmax(-1).cpu().numpy(), model_cfg.class_names)
-    metrics.update({"split": split.to_dict(), "best_epoch": int(np.argmax(history["val_accuracy"]) + 1) if history["val_accuracy"] else None,
-                    "epochs": tc.epochs, "dataset": str(ds.root), "label_key": model_cfg.label_key,
-                    "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2),
-                    "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 else None})
+    chosen = MelCNN.from_pretrained(out / "cnn").to(tc.device)
+    last_epoch = history["epoch"][-1] if history["epoch"] else 0
+    cnn = {"selected": {"epoch": best_epoch, "rule": SELECTION, "val": brief(scored(chosen, x_va, y_va, names))},
+           "last_epoch": {"epoch": last_epoch, "val": brief(scored(model, x_va, y_va, names))}}
+    test_chosen = scored(chosen, x_te, y_te, names)
+    cnn["selected"]["test"] = brief(test_chosen)
+    cnn["last_epoch"]["test"] = brief(scored(model, x_te, y_te, names))
+    shipped, best_test = "cnn", test_chosen
+    linear = None
+    if tc.baseline:
+        lin, info = fit_linear(model_cfg, chosen.frontend, x_tr.cpu(), y_tr.cpu(), x_va.cpu(), y_va.cpu(), balance=tc.balance)
+        lin.save_pretrained(out / "linear")
+        test_lin = scored(lin, x_te, y_te, names)
+        linear = {"features": "per-band mean and std of the log-Mel over the window", "model": "logistic regression",
+                  "l2": info["l2"], "rule": "L2 penalty with the best validation balanced accuracy",
+                  "val": brief(scored(lin, x_va.cpu(), y_va.cpu(), names)), "test": brief(test_lin)}
+        if cnn["selected"]["val"]["balanced_accuracy"] <= linear["val"]["balanced_accuracy"]:
+            shipped, best_test = "linear", test_lin
+    for name in ("config.json", "model.safetensors"):
+        shutil.copyfile(out / shipped / name, out / name)
+    metrics = dict(best_test)
+    metrics.update({
+        "evaluated_on": "test", "shipped": shipped, "split": split.to_dict(), "cnn": cnn, "linear": linear,
+        "chance": chance_metrics(y_tr.cpu().numpy(), y_te.numpy(), names),
+        "best_epoch": best_epoch, "epochs": tc.epochs, "epochs_run": last_epoch, "stopped_early": stopped_early,
+        "patience": tc.patience, "augment": tc.augment, "balance": tc.balance,
+        "dataset": str(ds.root), "label_key": model_cfg.label_key,
+        "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2),
+        "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 and train_windows else None})
     (out / "history.json").write_text(json.dumps(history, indent=1))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    what = "Mel-CNN" if shipped == "cnn" else "linear baseline (the CNN did not beat it on validation)"
     plot_confusion(metrics, out / "confusion.png",
-                   title=f"Mel-CNN on {ds.name}: acc {metrics['accuracy']:.3f}, macro-F1 {metrics['macro_f1']:.3f}\n"
+                   title=f"{what} on {ds.name}, test: acc {metrics['accuracy']:.3f}, "
+                         f"bal. acc {metrics['balanced_accuracy']:.3f}, macro-F1 {metrics['macro_f1']:.3f}\n"
                          f"{split.describe()}")
-    plot_curves(history, out / "curves.png", title=f"Mel-CNN training ({split.describe()})")
+    plot_curves(history, out / "curves.png", title=f"Mel-CNN training (validation; {split.describe()})")
     return metrics
 
 
-def evaluate_melcnn(run: str | Path, dataset, *, split: str | None = None, seed: int | None = None,
-                    all_windows: bool = False, out: str | Path | None = None, num_workers: int = 2) -> dict:
-    """Evaluate a run's best model on ``dataset``: the run's validation split by default, or every window."""
-    run = Path(run)
-    model = MelCNN.from_pretrained(run)
-    ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
-    from ..run_folder import read_json
-
-    saved = read_json(run / "train_config.json") if (run / "train_config.json").exists() else {}
-    tc = saved.get("train", {})
-    view = make_view(ds, model.config, clip=tc.get("clip", False), classes=model.config.class_names)
-    if all_windows:
-        indices, desc = list(range(len(view))), {"method": "all", "description": f"all {len(view)} windows"}
-    else:
-        sp = view.split(split or tc.get("split", "episode"), val_fraction=tc.get("val_fraction", 0.2),
-                        seed=tc.get("seed", 0) if seed is None else seed, train_split=tc.get("train_split", "train"),
-                        val_split=tc.get("val_split", "test"), dataset=ds)
-        indices, desc = sp.val, sp.to_dict()
-    feats, labels = compute_features(model, view, indices, num_workers=num_workers, desc="features (eval)")
-    probs = predict(model, feats)
-    metrics = classification_metrics(labels.numpy(), probs.argmax(-1).numpy(), model.config.class_names)
-    metrics.update({"split": desc, "dataset": str(ds.root), "run": str(run)})
-    out = Path(out) if out else run / "eval"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
-    plot_confusion(metrics, out / "confusion.png", title=f"Mel-CNN eval on {ds.name}: acc {metrics['accuracy']:.3f}\n{desc['description']}")
-    return metrics
-
-
-def classify_file(run: str | Path, wav: str | Path, *, hop_s: float | None = None) -> list[dict]:
-    """One prediction per window of a WAV file: start/end seconds, label, probability."""
-    import soundfile as sf
-    import torchaudio.functional as AF
-
-    model = MelCNN.from_pretrained(run)
-    feats_cfg = model.config.features
-    rate = feats_cfg.input_sample_rate or feats_cfg.sample_rate
-    try:
-        data, sr = sf.read(str(wav), dtype="int16", always_2d=True)
-    except Exception as exc:
-        from miccheck_data.errors import MicCheckError
-
-        raise MicCheckError(wav, None, f"cannot read audio file ({exc})") from None
-    if len(data) == 0:
-        from miccheck_data.errors import MicCheckError
-
-        raise MicCheckError(wav, None, "the file holds no audio (0 frames): nothing to classify")
-    x = torch.from_numpy(data.T.copy())
-    if sr != rate:
-        x = torch.clamp(torch.round(AF.resample(x.float(), sr, rate)), -32768, 32767).to(torch.int16)
-    spec = WindowSpec(model.config.window_s, hop_s=hop_s)
-    windows = spec.tile(x.shape[1], rate)
-    n = spec.length(rate)
-    batch = torch.zeros(len(windows), x.shape[0], n, dtype=torch.int16)
-    for i, (s, e) in enumerate(windows):
-        seg = x[:, s:e]
-        batch[i, :, : seg.shape[1]] = seg
-    with torch.no_grad():
-        probs = torch.softmax(model(batch), -1) if len(batch) else torch.zeros(0, model.config.n_classes)
-    out = []
-    for (s, e), p in zip(windows, probs):
-        k = int(p.argmax())
-        out.append({"start_s": s / rate, "end_s": min(e, x.shape[1]) / rate, "label": model.config.class_names[k],
-                    "probability": float(p[k]), "contact": model.config.class_names[k] != model.config.blank_label})
-    return out
+from .evaluate import classify_file, evaluate_melcnn  # noqa: E402,F401  (their old home; kept importable here)

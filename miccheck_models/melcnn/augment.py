@@ -1,0 +1,67 @@
+"""Waveform augmentation for Mel-CNN training: time shift, gain, added noise and mixing (mixup).
+
+Applied to each training batch before the log-Mel front end, so the model sees a new variant of
+every window each epoch; validation and test windows are never augmented. Small real sets (a
+hundred or two clips) overfit in a few epochs without it.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+
+
+@dataclass
+class WaveAugment:
+    """Per-example random transforms of a float waveform batch (B, 1, samples) in [-1, 1]."""
+
+    max_shift: float = 0.1  # circular time shift, up to this fraction of the window, either way
+    gain_db: float = 6.0  # uniform gain in [-gain_db, +gain_db] dB
+    noise_p: float = 0.5  # probability of added white noise ...
+    snr_db: tuple = (15.0, 40.0)  # ... at a signal-to-noise ratio drawn uniformly in this range (dB)
+    mix_p: float = 0.5  # probability that an example is mixed with another of the batch (mixup) ...
+    mix_alpha: float = 0.4  # ... with weight lam ~ Beta(alpha, alpha), kept >= 0.5 for the example itself
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def __call__(self, x: torch.Tensor, y: torch.Tensor, n_classes: int,
+                 gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """``x`` float (B, 1, N), ``y`` class indices (B,) -> augmented ``x`` and soft targets (B, n_classes)."""
+        b, _, n = x.shape
+        target = torch.nn.functional.one_hot(y, n_classes).to(x.dtype)
+        if b == 0:
+            return x, target
+        u = lambda *shape: torch.rand(*shape, generator=gen)  # noqa: E731
+        out = torch.empty_like(x)
+        shift = ((u(b) * 2 - 1) * self.max_shift * n).long()
+        for i in range(b):
+            out[i] = torch.roll(x[i], int(shift[i]), dims=-1)
+        out = out * (10 ** ((u(b, 1, 1) * 2 - 1) * self.gain_db / 20))
+        if self.mix_p > 0 and b > 1:
+            partner = torch.randperm(b, generator=gen)
+            lam = _beta(self.mix_alpha, b, gen)
+            lam = torch.maximum(lam, 1 - lam)
+            lam = torch.where(u(b) < self.mix_p, lam, torch.ones(b))
+            out = lam[:, None, None] * out + (1 - lam[:, None, None]) * out[partner]
+            target = lam[:, None] * target + (1 - lam[:, None]) * target[partner]
+        if self.noise_p > 0:
+            rms = out.pow(2).mean(dim=(1, 2), keepdim=True).sqrt().clamp(min=1e-5)
+            snr = self.snr_db[0] + u(b, 1, 1) * (self.snr_db[1] - self.snr_db[0])
+            noise = torch.randn(out.shape, generator=gen) * rms * 10 ** (-snr / 20)
+            out = out + noise * (u(b, 1, 1) < self.noise_p)
+        return out.clamp(-1.0, 1.0), target
+
+
+def _beta(alpha: float, n: int, gen: torch.Generator) -> torch.Tensor:
+    """``n`` draws of Beta(alpha, alpha) from ``gen`` (Johnk's algorithm: uniforms only, quick for alpha < 1;
+    torch's Beta distribution takes no generator, and the augmentation must be seeded)."""
+    out = torch.empty(n)
+    for i in range(n):
+        while True:
+            a, b = torch.rand(2, generator=gen)
+            x, y = float(a) ** (1 / alpha), float(b) ** (1 / alpha)
+            if 0 < x + y <= 1:
+                out[i] = x / (x + y)
+                break
+    return out
