@@ -1,6 +1,8 @@
 """Mel-CNN figures: the simulated material benchmark (episode-grouped split and the paper's
 window-level split side by side), the real FSDD spoken-digit benchmark (official split: take
-indices 5-49 train, 0-4 test; target >= 97%), and training throughput in windows/s.
+indices 0-4 are the test side, untouched; validation, which chooses the checkpoint, is 20% of the
+training takes 5-49), and training throughput in windows/s. Every figure is measured on the test
+side, beside the last epoch's, the linear baseline's and chance.
 
     python benchmarks/bench_melcnn.py [--out runs/bench_melcnn] [--skip-sim] [--skip-fsdd]
 
@@ -23,13 +25,15 @@ FSDD = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "fsdd" /
 
 
 def show(title: str, m: dict) -> None:
+    from miccheck_models.melcnn.report import train_lines
+
     print(f"\n== {title}")
-    print(f"accuracy {m['accuracy']:.4f}  macro-F1 {m['macro_f1']:.4f}  ({m['split']['description']})")
-    print(f"training: {m['train_windows_per_s']} windows/s over {m['epochs']} epochs "
-          f"({m['train_seconds']} s; features {m['feature_seconds']} s); best epoch {m['best_epoch']}")
+    print("\n".join(train_lines(m)))
+    print(f"training: {m['train_windows_per_s']} windows/s over {m['epochs_run']} epochs "
+          f"({m['train_seconds']} s; features {m['feature_seconds']} s)")
     names = m["class_names"]
     width = max(len(n) for n in names)
-    print("normalised confusion matrix (rows: true, columns: predicted in the same order):")
+    print("normalised confusion matrix, test (rows: true, columns: predicted in the same order):")
     for n, row in zip(names, m["confusion_normalized"]):
         cells = " ".join(f"{v:4.2f}" if v else "   ." for v in row)
         print(f"  {n:>{width}s} {cells}")
@@ -55,9 +59,11 @@ def main() -> None:
             write_materials_dataset(data, seed=0, takes_per_class=args.takes_per_class)
             print(f"synthesised {args.takes_per_class * 10} takes in {time.perf_counter() - t0:.0f} s")
         for split in ("episode", "window"):
-            m = train_melcnn(data, args.out / f"sim_{split}", train_cfg=TrainConfig(epochs=args.epochs, split=split))
+            m = train_melcnn(data, args.out / f"sim_{split}",
+                             train_cfg=TrainConfig(epochs=args.epochs, split=split, augment=False))
             show(f"simulated materials, {split} split", m)
-            results[f"sim_{split}"] = {k: m[k] for k in ("accuracy", "macro_f1", "train_windows_per_s", "split",
+            results[f"sim_{split}"] = {k: m[k] for k in ("accuracy", "balanced_accuracy", "macro_f1", "cnn", "linear",
+                                                         "chance", "shipped", "train_windows_per_s", "split",
                                                          "per_class_recall")}
     if not args.skip_fsdd:
         if not FSDD.is_dir():
@@ -72,9 +78,10 @@ def main() -> None:
             channels = tuple(int(c) for c in args.fsdd_channels.split(","))
             cfg = model_config_for(data, channels=channels)
             m = train_melcnn(data, args.out / "fsdd_run", model_cfg=cfg,
-                             train_cfg=TrainConfig(epochs=args.fsdd_epochs, split="manifest", clip=True, augment=True))
-            show("FSDD spoken digits, official split (test = take indices 0-4)", m)
-            results["fsdd"] = {k: m[k] for k in ("accuracy", "macro_f1", "train_windows_per_s", "split")}
+                             train_cfg=TrainConfig(epochs=args.fsdd_epochs, split="manifest", clip=True))
+            show("FSDD spoken digits, official split (test = take indices 0-4, untouched)", m)
+            results["fsdd"] = {k: m[k] for k in ("accuracy", "balanced_accuracy", "macro_f1", "cnn", "linear", "chance",
+                                                 "shipped", "train_windows_per_s", "split")}
     (args.out).mkdir(parents=True, exist_ok=True)
     (args.out / "bench_melcnn.json").write_text(json.dumps(results, indent=1))
 

@@ -43,12 +43,39 @@ def _closed_loop_rows(results: list[dict]) -> list[str]:
     return rows + [""]
 
 
+def _ci(r: dict) -> str:
+    return f"{r['accuracy']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] ({r['correct']}/{r['n']})"
+
+
+def _melcnn_rows(results: list[dict]) -> list[str]:
+    rows = ["## Mel-CNN classification", "",
+            "Test-side accuracy pooled over the seeds (each seed draws its own split), 95% Wilson interval; the CNN "
+            "checkpoint is chosen on validation, never on test, and its last epoch is shown beside it, with the "
+            "linear baseline (logistic regression on per-band log-Mel mean and std) and chance. Balanced accuracy "
+            "is the mean over seeds.", "",
+            "| result | data | split | seeds | CNN (chosen on val) | CNN last epoch | linear baseline | shipped | "
+            "balanced acc. (shipped) | chance (majority / uniform) | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        f = r["figures"]
+        ships = ", ".join(f"{k} {v}" for k, v in r["shipped_models"].items() if v)
+        rows.append(f"| `{r['name']}` | {r['dataset']} | {r['split']} | {', '.join(map(str, r['seeds']))} | "
+                    f"{_ci(f['cnn_selected'])} | {_ci(f['cnn_last_epoch'])} | {_ci(f['linear'])} | "
+                    f"{_ci(f['shipped'])} ({ships}) | {f['shipped']['balanced_accuracy_mean']:.3f} | "
+                    f"{f['chance_majority']['accuracy']:.3f} / {f['chance_uniform']['accuracy']:.3f} | "
+                    f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return rows + [""]
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r]
+    melcnn = [r for r in results if r.get("kind") == "melcnn"]
     text = HEADER
     if closed_loop:
         text += "\n".join(_closed_loop_rows(closed_loop))
+    if melcnn:
+        text += ("\n" if closed_loop else "") + "\n".join(_melcnn_rows(melcnn))
     return text
 
 

@@ -94,13 +94,16 @@ def cmd_demo(args) -> int:
     else:
         print(f"[1/2] using the existing material benchmark in {data}")
     t1 = time.perf_counter()
-    print(f"[2/2] training the Mel-CNN ({args.epochs} epochs, split grouped by episode) ...")
-    m = train_melcnn(data, run, train_cfg=TrainConfig(epochs=args.epochs, seed=args.seed))
+    print(f"[2/2] training the Mel-CNN ({args.epochs} epochs, train:val:test grouped by episode, "
+          "no augmentation: the default recipe augments for small sets) ...")
+    from .melcnn.report import train_lines
+
+    m = train_melcnn(data, run, train_cfg=TrainConfig(epochs=args.epochs, seed=args.seed, augment=False))
     t2 = time.perf_counter()
     print()
-    print(f"validation accuracy {m['accuracy']:.4f}, macro-F1 {m['macro_f1']:.4f} ({m['split']['description']})")
+    print("\n".join(train_lines(m)))
     worst = sorted(m["per_class_recall"].items(), key=lambda kv: kv[1])[:3]
-    print("lowest recall: " + ", ".join(f"{c} {r:.2f}" for c, r in worst))
+    print("lowest recall (test): " + ", ".join(f"{c} {r:.2f}" for c, r in worst))
     print(f"confusion matrix: {run / 'confusion.png'}")
     print(f"training curves:  {run / 'curves.png'}")
     print(f"metrics:          {run / 'metrics.json'}")
@@ -190,7 +193,7 @@ def register(sub) -> None:
     m = ts.add_parser("melcnn", help="Mel-spectrogram CNN classifier")
     m.add_argument("--dataset", required=True, type=Path)
     m.add_argument("--out", required=True, type=Path)
-    m.add_argument("--epochs", type=positive(int), default=40, help="paper: 2000")
+    m.add_argument("--epochs", type=positive(int), default=200, help="at most (early stopping, --patience); paper: 2000")
     m.add_argument("--batch-size", type=positive(int), default=32)
     m.add_argument("--lr", type=positive(float), default=3e-4)
     m.add_argument("--seed", type=int, default=0)
@@ -204,7 +207,7 @@ def register(sub) -> None:
     m.add_argument("--no-augment", action="store_true",
                    help="no waveform augmentation (default: time shift, gain, added noise, mixing)")
     m.add_argument("--no-balance", action="store_true", help="plain loss (default: class-balanced)")
-    m.add_argument("--patience", type=non_negative(int), default=15,
+    m.add_argument("--patience", type=non_negative(int), default=20,
                    help="stop after this many epochs without a better validation balanced accuracy (0: never)")
     m.add_argument("--channels", type=int_list, default=(16, 32, 64), help="widths of the three Conv-BN-ReLU blocks")
     m.add_argument("--kernel-size", type=positive(int), default=3)

@@ -24,3 +24,8 @@ def test_every_result_file_names_its_command_seeds_commit_and_machine():
         for cond in r.get("conditions", {}).values():
             lo, hi = cond["ci95"]
             assert lo <= cond["success_rate"] <= hi, f"{p.name}: interval does not hold its rate"
+        for name, fig in r.get("figures", {}).items():
+            if "ci95" in fig:
+                lo, hi = fig["ci95"]
+                assert lo <= fig["accuracy"] <= hi, f"{p.name}: {name}: interval does not hold its accuracy"
+                assert fig["correct"] == round(fig["accuracy"] * fig["n"]), f"{p.name}: {name}: counts"

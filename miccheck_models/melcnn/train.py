@@ -47,7 +47,7 @@ from .model import MelCNN
 
 @dataclass
 class TrainConfig:
-    epochs: int = 40  # the paper ran 2000; 40 converges on the simulated benchmark
+    epochs: int = 200  # at most: early stopping (patience) ends it sooner; the paper ran 2000
     batch_size: int = 32
     lr: float = 3e-4
     weight_decay: float = 0.0
@@ -64,7 +64,7 @@ class TrainConfig:
     clip: bool = False
     augment: bool = True  # waveform time shift, gain, noise and mixing (augment.WaveAugment)
     balance: bool = True  # class-balanced loss (weights n / (K n_k) from the training side)
-    patience: int | None = 15  # stop after this many epochs without a better validation score
+    patience: int | None = 20  # stop after this many epochs without a better validation score
     baseline: bool = True  # fit the linear baseline; ship it when the CNN does not beat it on validation
     device: str = "cpu"
 
