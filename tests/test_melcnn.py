@@ -106,8 +106,9 @@ def test_train_eval_classify_end_to_end(tone_dataset, tmp_path):
 
 def test_resume_continues_from_checkpoint(tone_dataset, tmp_path):
     run = tmp_path / "run"
-    train_melcnn(tone_dataset.root, run, train_cfg=TrainConfig(epochs=2, num_workers=0), progress=False)
-    train_melcnn(tone_dataset.root, run, train_cfg=TrainConfig(epochs=4, num_workers=0), resume=True, progress=False)
+    tc = dict(num_workers=0, augment=False, baseline=False)
+    train_melcnn(tone_dataset.root, run, train_cfg=TrainConfig(epochs=2, **tc), progress=False)
+    train_melcnn(tone_dataset.root, run, train_cfg=TrainConfig(epochs=4, **tc), resume=True, progress=False)
     history = json.loads((run / "history.json").read_text())
     assert history["epoch"] == [1, 2, 3, 4]
 

@@ -202,9 +202,11 @@ def test_grouped_split_shares_no_episode_and_is_deterministic(tmp_path):
     assert s1.train == s2.train and s1.val == s2.val
     others = [view.split("episode", seed=s).val for s in range(4, 12)]
     assert any(o != s1.val for o in others)
+    te = set(view.episode_index[s1.test].tolist())
+    assert len(te) == 2 and not te & (tr | va)  # and one of each class for test
     w = view.split("window", seed=0)
-    assert sorted(w.train + w.val) == list(range(len(view)))
-    assert view.class_counts(w.val) == {"glass_cup": 4, "plush_toy": 4}
+    assert sorted(w.train + w.val + w.test) == list(range(len(view)))
+    assert view.class_counts(w.val) == view.class_counts(w.test) == {"glass_cup": 4, "plush_toy": 4}
     assert "grouped by episode" in s1.describe() and "window-level" in w.describe()
 
 
