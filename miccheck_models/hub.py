@@ -91,7 +91,8 @@ def model_card(run: str | Path, repo_id: str, *, license: str = "apache-2.0") ->
         if metrics:
             split = metrics.get("split", {}).get("description", "")
             lines += ["## Evaluation", "",
-                      f"Validation accuracy **{metrics.get('accuracy', float('nan')):.4f}**, macro-F1 "
+                      f"{'Test' if metrics.get('evaluated_on') == 'test' else 'Validation'} accuracy "
+                      f"**{metrics.get('accuracy', float('nan')):.4f}**, macro-F1 "
                       f"**{metrics.get('macro_f1', float('nan')):.4f}** on {metrics.get('n', '?')} windows ({split}).", "",
                       "| class | recall | precision | support |", "|---|---|---|---|"]
             for c in classes:

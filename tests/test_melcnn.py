@@ -148,7 +148,12 @@ def test_linear_baseline_is_shipped_when_the_cnn_does_not_beat_it(tone_dataset, 
     cli = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "classify", str(run), str(tmp_path / "x.wav")],
                          capture_output=True, text=True, timeout=120)
     assert cli.returncode == 0 and "wooden_table" in cli.stdout, cli.stderr
-    ev = evaluate_melcnn(run, tone_dataset.root, out=tmp_path / "ev", num_workers=0)
+    cli = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "eval", "melcnn", str(run), "--dataset",
+                          str(tone_dataset.root), "--out", str(tmp_path / "ev")], capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    accuracy_lines = [line for line in cli.stdout.splitlines() if "accuracy" in line]
+    assert len(accuracy_lines) == 4 and all(", test:" in line for line in accuracy_lines), cli.stdout
+    ev = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert ev["shipped"] == "linear" and ev["accuracy"] == pytest.approx(m["accuracy"])
     assert set(ev["models"]) == {"cnn", "linear"} and ev["n"] == m["n"]
 

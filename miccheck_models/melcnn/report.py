@@ -39,10 +39,11 @@ def train_lines(m: dict) -> list[str]:
 
 def eval_lines(m: dict) -> list[str]:
     """What ``evaluate_melcnn`` (its metrics dict) prints."""
-    side = m["split"]["description"]
-    lines = [f"evaluated on: {side}", f"shipped model ({m['shipped']}): {_fig(m)}"]
+    side = "all windows" if m["evaluated_on"] == "all" else "test"
+    lines = [f"evaluated on: {m['split']['description']}",
+             f"shipped model ({'Mel-CNN' if m['shipped'] == 'cnn' else 'linear baseline'}), {side}: {_fig(m)}"]
     for name, r in m.get("models", {}).items():
-        what = "Mel-CNN checkpoint chosen on validation" if name == "cnn" else "linear baseline"
-        lines.append(f"{what}: {_fig(r)}")
-    lines.append(_chance(m["chance"], "same windows"))
+        what = "Mel-CNN checkpoint chosen on validation" if name == "cnn" else "linear baseline (L2 chosen on validation)"
+        lines.append(f"{what}, {side}: {_fig(r)}")
+    lines.append(_chance(m["chance"], side))
     return lines
