@@ -120,7 +120,7 @@ def split_windows(method: str, *, window_episode: np.ndarray, window_labels: np.
     if method not in SPLIT_METHODS:
         raise ValueError(f"split method must be one of {SPLIT_METHODS}, got {method!r}")
     if not 0 <= val_fraction < 1 or not 0 <= test_fraction < 1 or val_fraction + test_fraction >= 1:
-        raise ValueError(f"fractions must leave some training data (val {val_fraction}, test {test_fraction})")
+        raise DatasetError(root, "split", f"fractions must leave some training data (val {val_fraction}, test {test_fraction})")
     window_episode = np.asarray(window_episode, dtype=np.int64)
     n_eps = len(episode_labels)
     if method == "window":

@@ -94,3 +94,8 @@ def test_assign_groups_leaves_a_training_group_in_every_stratum():
     side = assign_groups({"g1": "a", "g2": "a", "g3": "b"}, {"test": 0.2, "val": 0.2}, seed=0)
     assert side["g3"] == "train"  # a stratum of one group trains
     assert sorted(side[g] for g in ("g1", "g2")) == ["test", "train"]
+
+
+def test_fractions_that_leave_no_training_data_are_refused():
+    with pytest.raises(DatasetError, match="leave some training data"):
+        split_windows("episode", val_fraction=0.5, test_fraction=0.5, **_episodes())
