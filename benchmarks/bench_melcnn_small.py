@@ -18,10 +18,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +30,7 @@ FSDD = ROOT.parent.parent / "shared" / "data" / "fsdd" / "recordings"  # /work/w
 if not FSDD.is_dir():
     FSDD = ROOT.parent / "shared" / "data" / "fsdd" / "recordings"
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
-from miccheck_models.metrics import wilson_interval  # noqa: E402
+from benchmarks.melcnn_results import result, run_record, show  # noqa: E402
 
 LABELS = r"^(?P<object>\d)_(?P<speaker>[a-z]+)_(?P<take>\d+)\.wav$"
 
@@ -53,17 +50,6 @@ def build_subset(fsdd: Path, folder: Path, digits: list[str], per_speaker: list[
         if not link.exists():
             link.symlink_to(fsdd / name)
     return chosen
-
-
-def pooled(runs: list[dict], key) -> dict:
-    """Correct / n summed over seeds, with the Wilson interval and the per-seed spread."""
-    parts = [key(r) for r in runs]
-    k, n = sum(p["correct"] for p in parts), sum(p["n"] for p in parts)
-    accs = [p["accuracy"] for p in parts]
-    return {"accuracy": round(k / n, 4), "correct": k, "n": n, "ci95": wilson_interval(k, n),
-            "balanced_accuracy_mean": round(float(np.mean([p["balanced_accuracy"] for p in parts])), 4),
-            "macro_f1_mean": round(float(np.mean([p["macro_f1"] for p in parts])), 4),
-            "per_seed": [round(a, 4) for a in accs], "min": round(min(accs), 4), "max": round(max(accs), 4)}
 
 
 def main(argv=None) -> int:
@@ -98,48 +84,20 @@ def main(argv=None) -> int:
         tc = TrainConfig(seed=seed, clip=True, group_by="speaker", num_workers=args.workers)
         m = train_melcnn(data, args.work / tag / f"run_seed{seed}", train_cfg=tc, progress=False)
         print(f"\n== seed {seed} ({time.perf_counter() - t:.0f} s)\n" + "\n".join(train_lines(m)), flush=True)
-        runs.append({"seed": seed, "seconds": round(time.perf_counter() - t, 1), "shipped": m["shipped"],
-                     "split": m["split"]["description"], "epochs_run": m["epochs_run"], "best_epoch": m["best_epoch"],
-                     "stopped_early": m["stopped_early"], "cnn_selected": m["cnn"]["selected"],
-                     "cnn_last_epoch": m["cnn"]["last_epoch"], "linear": m["linear"], "chance": m["chance"],
-                     "shipped_test": {k: m[k] for k in ("accuracy", "accuracy_ci95", "balanced_accuracy",
-                                                        "macro_f1", "correct", "n")},
-                     "per_class_recall_shipped": m["per_class_recall"]})
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    maj = [r["chance"]["majority"] for r in runs]
-    result = {
-        "name": f"melcnn_fsdd-small_{tag}", "kind": "melcnn",
-        "command": " ".join(["python", "benchmarks/bench_melcnn_small.py", *(argv if argv is not None else sys.argv[1:])]),
-        "dataset": f"FSDD subset: {len(chosen)} clips, digits {args.digits} x {args.per_speaker} per speaker, 6 speakers, "
-                   "takes 5-49 (seed 0)",
-        "split": "grouped by speaker, train:val:test 60:20:20 of the speakers (4 / 1 / 1), a new draw per seed",
-        "selection": runs[0]["cnn_selected"]["rule"], "recipe": "train melcnn defaults (class-balanced loss, "
-        "waveform augmentation, early stopping) with --clip --group-by speaker",
-        "seeds": args.seeds, "commit": commit, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(), "load_average_before": load_before, "load_average_after": os.getloadavg(),
-        "seconds": round(time.perf_counter() - t0, 1),
-        "figures": {  # test side, pooled over seeds
-            "cnn_selected": pooled(runs, lambda r: r["cnn_selected"]["test"]),
-            "cnn_last_epoch": pooled(runs, lambda r: r["cnn_last_epoch"]["test"]),
-            "linear": pooled(runs, lambda r: r["linear"]["test"]),
-            "shipped": pooled(runs, lambda r: r["shipped_test"]),
-            "chance_majority": {"accuracy": round(sum(c["accuracy"] * c["n"] for c in maj) / sum(c["n"] for c in maj), 4),
-                                "balanced_accuracy": round(1 / len(args.digits), 4)},
-            "chance_uniform": {"accuracy": round(1 / len(args.digits), 4)},
-        },
-        "shipped_models": {k: sum(r["shipped"] == k for r in runs) for k in ("cnn", "linear")},
-        "runs": runs,
-    }
+        runs.append(run_record(m, seed, time.perf_counter() - t))
+    res = result(f"melcnn_fsdd-small_{tag}",
+                 " ".join(["python", "benchmarks/bench_melcnn_small.py", *(argv if argv is not None else sys.argv[1:])]),
+                 runs, len(args.digits), load_before, time.perf_counter() - t0,
+                 dataset=f"FSDD subset: {len(chosen)} clips, digits {args.digits} x {args.per_speaker} per speaker, "
+                         "6 speakers, takes 5-49 (seed 0)",
+                 split="grouped by speaker, train:val:test 60:20:20 of the speakers (4 / 1 / 1), a new draw per seed",
+                 recipe="train melcnn defaults (class-balanced loss, waveform augmentation, early stopping) with "
+                        "--clip --group-by speaker")
     args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / f"{result['name']}.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    f = result["figures"]
+    path = args.results / f"{res['name']}.json"
+    path.write_text(json.dumps(res, indent=1) + "\n")
     print()
-    for key in ("cnn_selected", "cnn_last_epoch", "linear", "shipped"):
-        r = f[key]
-        print(f"{key:<15s} test accuracy {r['accuracy']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] "
-              f"({r['correct']}/{r['n']} over seeds {args.seeds}); balanced {r['balanced_accuracy_mean']:.3f}")
-    print(f"chance: majority {f['chance_majority']['accuracy']:.3f}, uniform {f['chance_uniform']['accuracy']:.3f}")
+    show(res)
     print(f"results: {path}")
     return 0
 
