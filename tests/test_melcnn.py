@@ -156,6 +156,13 @@ def test_linear_baseline_is_shipped_when_the_cnn_does_not_beat_it(tone_dataset, 
     ev = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert ev["shipped"] == "linear" and ev["accuracy"] == pytest.approx(m["accuracy"])
     assert set(ev["models"]) == {"cnn", "linear"} and ev["n"] == m["n"]
+    saved = json.loads((run / "train_config.json").read_text())
+    del saved["train"]["test_fraction"]  # as a run trained before test splits
+    (run / "train_config.json").write_text(json.dumps(saved))
+    from miccheck_data.errors import MicCheckError
+
+    with pytest.raises(MicCheckError, match="without a test side"):
+        evaluate_melcnn(run, tone_dataset.root, out=tmp_path / "ev2", num_workers=0)
 
 
 def _speaker_clips(root, counts: dict, speakers: int, seconds: float = 0.5):

@@ -32,6 +32,12 @@ def evaluate_melcnn(run: str | Path, dataset, *, split: str | None = None, seed:
     ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
     saved = read_json(run / "train_config.json") if (run / "train_config.json").exists() else {}
     tc = saved.get("train", {})
+    if saved and "test_fraction" not in tc and not all_windows and split is None:
+        from miccheck_data.errors import MicCheckError
+
+        # Trained on train/validation only (before test splits): its "test side" would hold training windows.
+        raise MicCheckError(run / "train_config.json", "train", "the run was trained without a test side, so none of "
+                            "the dataset is untouched by it: evaluate another dataset with --all, or retrain")
     view = make_view(ds, model.config, clip=tc.get("clip", False), classes=model.config.class_names)
     sp = view.split(split or tc.get("split", "episode"), val_fraction=tc.get("val_fraction", 0.2),
                     test_fraction=tc.get("test_fraction", 0.2), seed=tc.get("seed", 0) if seed is None else seed,
