@@ -108,6 +108,7 @@ def main(argv=None) -> int:
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
         "load_average_before": load_before, "load_average_after": os.getloadavg(),
         "chance": 0.5, "conditions": conditions, "train_config": train_cfg,
+        "evaluation": "recorded rollouts: miccheck eval act -> miccheck rollout --sim sound-sorting (RecordingSession)",
         "rollouts": [e["dataset"] for e in evals],  # the recorded rollouts behind the numbers
     }
     args.results.mkdir(parents=True, exist_ok=True)

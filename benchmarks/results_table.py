@@ -27,8 +27,8 @@ def _closed_loop_rows(results: list[dict]) -> list[str]:
     rows = ["## ACT closed loop (simulated sound sorting)", "",
             "Success per condition pooled over the scene sets, 95% Wilson interval; chance 0.50 (a policy that "
             "grasps every cap and picks a bin at random). Grasp misses are counted apart from wrong bins.", "",
-            "| result | arm | preset | demo seed | scene seeds | has screw | no screw | grasp missed | command | commit | date | load avg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "| result | evaluation | arm | preset | demo seed | scene seeds | has screw | no screw | grasp missed | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         cells = []
         for cond in ("has_screw", "no_screw"):
@@ -37,10 +37,16 @@ def _closed_loop_rows(results: list[dict]) -> list[str]:
                          f"{c['success_rate']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] ({c['successes']}/{c['episodes']})")
         missed = sum(c["grasp_missed"] for c in r["conditions"].values())
         n = sum(c["episodes"] for c in r["conditions"].values())
-        rows.append(f"| `{r['name']}` | {r.get('arm', '?')} | {r['preset']} | {r['demo_seed']} | "
+        rows.append(f"| `{r['name']}` | {_evaluation(r)} | {r.get('arm', '?')} | {r['preset']} | {r['demo_seed']} | "
                     f"{', '.join(map(str, r['scene_seeds']))} | {cells[0]} | {cells[1]} | {missed}/{n} | "
                     f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
     return rows + [""]
+
+
+def _evaluation(r: dict) -> str:
+    """Recorded rollouts through the recording session, or the harness they replaced (results in old_harness/)."""
+    return "recorded rollouts" if str(r.get("evaluation", "")).startswith("recorded rollouts") else \
+        "old harness (evaluate_policy)"
 
 
 def _ci(r: dict) -> str:
@@ -68,7 +74,7 @@ def _melcnn_rows(results: list[dict]) -> list[str]:
 
 
 def render() -> str:
-    results = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))]
+    results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r]
     melcnn = [r for r in results if r.get("kind") == "melcnn"]
     text = HEADER
