@@ -11,9 +11,20 @@ A rollout is an episode like any other; what this module reads of each one:
 * label ``grasped`` (``true`` / ``false``), else whether there is a ``grasp`` event (the jaws closed on
   the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``.
 
+* labels ``audio_condition`` (the condition of the audio the policy was fed; default ``condition``) and
+  ``audio_bin`` (the bin that audio asks for): an episode whose ``audio_condition`` differs from its
+  ``condition`` is a swapped-audio control (``miccheck rollout --swap-audio``).
+
 Each failure is one of: ``grasp_missed`` (never held the cap), ``wrong_bin`` (held it, then put it in a bin
 that is not the right one: a wrong decision) or ``dropped`` (held it, ended in no bin). Chance is a
 policy that grasps every cap and picks a bin at random: ``1 / len(bins)``.
+
+Two controls. **Vision ceiling**: the conditions of a scene pair look and move alike up to the decision,
+so a policy that does not listen (a deterministic function of camera and joints) puts both caps in the
+same bin and succeeds at most once per pair: the table counts the pairs that ended in the same bin and
+the bound (``pairs`` successes, rate ``1 / len(conditions)``). **Swapped audio**: among grasped swapped
+episodes, the share whose bin is the one the fed audio asks for (``follows_audio``): 1.0 for a policy
+whose decisions come from the audio, about 0 for one that decides from something else.
 
 ``success_table(dataset)`` gives the JSON form (see its docstring), ``format_table`` the text form.
 """
@@ -47,8 +58,9 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     """One rollout as a row of the table: ``episode_id``, ``condition``, ``scene``, ``outcome``, ``success``
     (bool), ``grasped`` (bool), ``failure`` (None, ``grasp_missed``, ``wrong_bin`` or ``dropped``),
-    ``decision`` (the ``bin`` of a ``decision`` event, else None), ``impacts`` (int), ``steps`` (control rows)
-    and ``duration_s``."""
+    ``decision`` (the ``bin`` of a ``decision`` event, else None), ``impacts`` (int), ``steps`` (control rows),
+    ``duration_s``, ``audio_condition`` (the audio fed), ``audio_bin`` (its bin, None unknown) and
+    ``swapped`` (``audio_condition != condition``)."""
     labels = ep.labels
     events = ep.events()
     kinds = [e.kind for e in events]
@@ -64,11 +76,14 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     failure = None
     if success is False:
         failure = "grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"
-    return {"episode_id": ep.episode_id, "condition": labels.get("condition", ""),
+    condition = labels.get("condition", "")
+    audio_condition = labels.get("audio_condition", "") or condition
+    return {"audio_condition": audio_condition, "audio_bin": labels.get("audio_bin") or None,
+            "swapped": audio_condition != condition, **{"episode_id": ep.episode_id, "condition": labels.get("condition", ""),
             "scene": labels.get("scene", NO_SCENE), "outcome": outcome, "success": success, "grasped": grasped,
             "failure": failure, "decision": decisions[-1] if decisions else None,
             "impacts": kinds.count("rattle_impact"), "steps": len(ep.robot) if ep.has_robot else 0,
-            "duration_s": round(ep.duration_s, 3)}
+            "duration_s": round(ep.duration_s, 3)}}
 
 
 def _scene_key(scene: str):
@@ -83,6 +98,28 @@ def _counts(rows: list[dict]) -> dict:
             "ci95": list(wilson(k, n)), **failures, "unjudged": len(rows) - n}
 
 
+def _follows(rows: list[dict], bins) -> dict:
+    """Swapped-audio rows: of those grasped, how many ended in the bin the fed audio asks for."""
+    grasped = [r for r in rows if r["grasped"] and r["audio_bin"] is not None]
+    k = sum(r["outcome"] == r["audio_bin"] for r in grasped)
+    against = sum(r["outcome"] in bins and r["outcome"] != r["audio_bin"] for r in grasped)
+    return {"episodes": len(rows), "grasped": len(grasped), "follows_audio": k, "against_audio": against,
+            "no_bin": len(grasped) - k - against, "follow_rate": round(k / len(grasped), 4) if grasped else None,
+            "ci95": list(wilson(k, len(grasped)))}
+
+
+def _pairs(paired: list[dict], conditions: list[str], bins) -> dict:
+    """Scene pairs: how many ended in one bin under every condition, and the ceiling without audio."""
+    def outcomes(p):
+        return [p[c]["outcome"] for c in conditions]
+
+    same = sum(len(set(outcomes(p))) == 1 and outcomes(p)[0] in bins for p in paired)
+    different = sum(all(o in bins for o in outcomes(p)) and len(set(outcomes(p))) > 1 for p in paired)
+    return {"same_bin": same, "different_bin": different,
+            "vision_ceiling": {"max_successes": len(paired), "rate": round(1 / len(conditions), 4) if paired else None,
+                               "successes_in_pairs": sum(bool(p[c]["success"]) for p in paired for c in conditions)}}
+
+
 def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     """The success table of the rollouts in ``dataset`` (a folder or a :class:`Dataset`), optionally only
     the episodes ``episode_ids``. JSON-able::
@@ -94,10 +131,20 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
          "scene_pairs": {"conditions": [c1, c2, ...], "pairs": int (scenes recorded under every condition),
                          "all": int (pairs right under every condition), "none": int,
                          "only": {cond: int (right under this condition alone)},
+                         "same_bin": int (pairs that ended in one bin under every condition),
+                         "different_bin": int (pairs that ended in different bins),
+                         "vision_ceiling": {"max_successes": pairs (one per pair: the most a policy that does
+                                            not listen can reach), "rate": 1 / len(conditions),
+                                            "successes_in_pairs": int},
                          "scenes": [{"scene": str, cond: outcome or None, ..., "successes": int}, ...]},
+         "swapped_audio" (only when some episodes were fed the other condition's audio):
+             {"episodes", "grasped", "follows_audio" (grasped, in the bin the fed audio asks for),
+              "against_audio" (grasped, in the other bin), "no_bin", "follow_rate" (of grasped),
+              "ci95", "by_condition": {cond: same keys}},
          "details": [episode_outcome(...) rows, ordered by condition, then scene]}
 
-    Conditions appear in the order first recorded. ``ci95`` is the Wilson interval.
+    Conditions appear in the order first recorded. ``ci95`` is the Wilson interval. Scene pairs pair
+    episodes of one scene with the same audio treatment (swapped with swapped, plain with plain).
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     wanted = None if episode_ids is None else set(episode_ids)
@@ -109,29 +156,35 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
             rows.append(episode_outcome(ep, bins=bins))
     conditions = list(dict.fromkeys(r["condition"] for r in rows))
     rows.sort(key=lambda r: (conditions.index(r["condition"]), _scene_key(r["scene"])))
-    by_scene: dict[str, dict[str, dict]] = {}
+    by_scene: dict[tuple, dict[str, dict]] = {}
     for r in rows:
         if r["scene"] != NO_SCENE:
-            by_scene.setdefault(r["scene"], {})[r["condition"]] = r
+            by_scene.setdefault((r["scene"], r["swapped"]), {})[r["condition"]] = r
     scenes, paired = [], []
-    for scene in sorted(by_scene, key=_scene_key):
-        per = by_scene[scene]
-        scenes.append({"scene": scene, **{c: per[c]["outcome"] if c in per else None for c in conditions},
+    for key in sorted(by_scene, key=lambda k: (k[1], _scene_key(k[0]))):
+        scene = key[0]
+        per = by_scene[key]
+        scenes.append({"scene": scene, **({"swapped_audio": True} if key[1] else {}), **{c: per[c]["outcome"] if c in per else None for c in conditions},
                        "successes": sum(bool(per[c]["success"]) for c in per)})
         if len(conditions) > 1 and all(c in per and per[c]["success"] is not None for c in conditions):
             paired.append(per)
     only = {c: sum(bool(p[c]["success"]) and not any(p[o]["success"] for o in conditions if o != c) for p in paired)
             for c in conditions}
-    return {
+    table = {
         "dataset": str(ds.root), "episodes": len(rows), "chance": round(1 / len(bins), 4), "bins": list(bins),
         "conditions": {c: _counts([r for r in rows if r["condition"] == c]) for c in conditions},
         "overall": _counts(rows),
         "scene_pairs": {"conditions": conditions, "pairs": len(paired),
                         "all": sum(all(p[c]["success"] for c in conditions) for p in paired),
                         "none": sum(not any(p[c]["success"] for c in conditions) for p in paired),
-                        "only": only, "scenes": scenes},
-        "details": rows,
+                        "only": only, **_pairs(paired, conditions, bins), "scenes": scenes},
     }
+    swapped = [r for r in rows if r["swapped"]]
+    if swapped:
+        table["swapped_audio"] = {**_follows(swapped, bins), "by_condition": {
+            c: _follows([r for r in swapped if r["condition"] == c], bins) for c in conditions}}
+    table["details"] = rows
+    return table
 
 
 def format_table(table: dict) -> str:
@@ -152,5 +205,15 @@ def format_table(table: dict) -> str:
         only = ", ".join(f"{c} only {n}" for c, n in sp["only"].items())
         out.append(f"  scene pairs ({' / '.join(sp['conditions'])}): {sp['pairs']}; right under both {sp['all']}, "
                    f"{only}, neither {sp['none']}")
+        if "vision_ceiling" in sp:
+            out.append(f"  same bin under both {sp['same_bin']}, different bins {sp['different_bin']}; a policy that "
+                       f"does not listen succeeds at most once per pair ({sp['vision_ceiling']['max_successes']} "
+                       f"of {sp['pairs'] * len(sp['conditions'])})")
+    f = table.get("swapped_audio")
+    if f:
+        rate = "-" if f["follow_rate"] is None else f"{f['follow_rate']:.2f}"
+        out.append(f"  swapped audio: {f['episodes']} rollouts fed the other condition's audio; of {f['grasped']} "
+                   f"grasped, {f['follows_audio']} went to the audio's bin ({rate} [{f['ci95'][0]:.2f}, "
+                   f"{f['ci95'][1]:.2f}]), {f['against_audio']} to the other, {f['no_bin']} to no bin")
     out.append("  missed: never held the cap; wrong bin: held it, chose the other bin; dropped: held it, no bin")
     return "\n".join(out)

@@ -67,9 +67,12 @@ def cmd_eval_act(args) -> int:
 
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
-                         temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds)
+                         temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds,
+                         swap_audio=args.swap_audio)
     print(format_table(s["table"]))
-    out = Path(args.out or Path(args.run) / f"eval_seed{args.seed}")
+    from .act.evaluate import default_out_name
+
+    out = Path(args.out or Path(args.run) / default_out_name(args.seed, args.swap_audio))
     print(f"{s['n_action_steps']} actions per chunk; rollouts: {s['dataset']}; results: {out / 'eval_sound_sorting.json'}")
     return 0
 
@@ -227,6 +230,10 @@ def register(sub) -> None:
     a.add_argument("--max-seconds", type=positive(float), default=None,
                    help="episode length limit (default: the rig's, 15 s)")
     a.add_argument("--no-video", action="store_true", help="no frame strip and video of each condition's first rollout")
+    a.add_argument("--swap-audio", action="store_true",
+                   help="the swapped-audio control: each episode hears the same scene under the other condition "
+                        "(OUT default: RUN/eval_seed<SEED>_swapped_audio); the table counts decisions that follow "
+                        "the audio")
     a.set_defaults(func=cmd_eval_act)
 
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")

@@ -5,6 +5,9 @@ is recorded as an episode.
     miccheck rollout RUN OUT --sim [--sim-audio generator ...]                     the pty stand-ins (plumbing)
     miccheck rollout RUN OUT --sim sound-sorting --episodes N --seed S             the simulated sound-sorting
                                                                                    rig: N per condition
+    miccheck rollout RUN OUT --sim sound-sorting --swap-audio ...                  the swapped-audio control:
+                                                                                   each episode hears the same
+                                                                                   scene under the other condition
 
 The policy comes from the entry-point group ``miccheck.policies`` (ACT: ``miccheck_models.act.rollout:
 load_action_source``), so ``recorders`` never imports a model package. A loader is called as
@@ -51,6 +54,10 @@ def register(sub) -> None:
     p.add_argument("--sim", nargs="?", const="standins", choices=("standins", "sound-sorting"), default=None,
                    help="--sim: the pty stand-ins with a looping test video (tests the plumbing, not the policy); "
                         "--sim sound-sorting: the simulated sound-sorting rig (the policy's closed loop)")
+    p.add_argument("--swap-audio", action="store_true",
+                   help="with --sim sound-sorting: the swapped-audio control; the microphone hears the same scene "
+                        "under the other condition (labels audio_condition, audio_bin), camera and joints are the "
+                        "episode's own")
     p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="stand-ins' seed; sound-sorting: scene i has seed (SEED, i)")
     p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
@@ -107,7 +114,7 @@ def _record_sound_sorting(args, ds, source, rate: float) -> None:
         rig["image_size"] = tuple(source.image_size)
     sound_sorting_rig()(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
                         max_seconds=args.seconds or SOUND_SORTING_SECONDS, task=getattr(source, "task", "rollout"),
-                        status=not args.quiet, **rig)
+                        status=not args.quiet, swap_audio=args.swap_audio, **rig)
 
 
 def _record_rig(args, ds, source, rate: float) -> list:
@@ -148,6 +155,10 @@ def cmd_rollout(args) -> int:
     from miccheck_data import Dataset
     from miccheck_data.rollouts import format_table, success_table
 
+    if args.swap_audio and args.sim != "sound-sorting":
+        print("miccheck: error: rollout: --swap-audio: only with --sim sound-sorting (a twin scene needs a simulator)",
+              file=sys.stderr)
+        return 2
     try:
         options = dict(n_action_steps=args.n_action_steps, temporal_ensemble=args.temporal_ensemble,
                        mic=args.mic_name, camera_map=_camera_map(args.camera_map), threads=args.threads)

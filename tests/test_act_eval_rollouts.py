@@ -95,3 +95,25 @@ def test_rollout_prints_the_table_as_json(run, tmp_path, sound_sorting_rig, caps
     t = json.loads(capsys.readouterr().out)
     assert t["episodes"] == 2 and t["policy"]["n_action_steps"] == 3 and t["policy"]["policy"] == "act"
     assert t["scene_pairs"]["pairs"] == 1 and t["dataset"] == str(tmp_path / "ro")
+
+
+def test_eval_act_swap_audio_feeds_the_other_condition(run, tmp_path, sound_sorting_rig, capsys):
+    """`eval act --swap-audio` records the swapped-audio control into RUN/eval_seed<S>_swapped_audio."""
+    import shutil
+
+    copy = shutil.copytree(run, tmp_path / "run")
+    assert main(["eval", "act", str(copy), "--episodes", "1", "--seed", "6", "--max-seconds", "0.1",
+                 "--no-video", "--swap-audio"]) == 0
+    assert "swapped audio: 2 rollouts fed the other condition's audio" in capsys.readouterr().out
+    s = json.loads((copy / "eval_seed6_swapped_audio" / "eval_sound_sorting.json").read_text())
+    assert s["swap_audio"] is True and s["swapped_audio"]["episodes"] == 2
+    assert s["swapped_audio"]["grasped"] == 0 and s["swapped_audio"]["follow_rate"] is None  # 0.1 s: no grasp
+    assert [(d["condition"], d["audio_condition"]) for d in s["details"]] == [
+        ("has_screw", "no_screw"), ("no_screw", "has_screw")]
+    assert s["scene_pairs"]["pairs"] == 1 and "vision_ceiling" in s["scene_pairs"]
+
+
+def test_swap_audio_needs_the_sound_sorting_rig(run, tmp_path):
+    out = subprocess.run([*CLI, "rollout", str(run), str(tmp_path / "ro"), "--sim", "--swap-audio"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "--swap-audio: only with --sim sound-sorting" in out.stderr, out.stderr

@@ -12,9 +12,13 @@ from miccheck_data import Dataset
 from miccheck_data.rollouts import format_table, success_table, wilson
 
 
-def add_rollout(ds, condition, scene, *, outcome=None, success, grasp=True, landed=None, impacts=0, seed=0):
-    """One short real episode labelled like a recorded sound-sorting rollout."""
+def add_rollout(ds, condition, scene, *, outcome=None, success, grasp=True, landed=None, impacts=0, seed=0,
+                audio=None):
+    """One short real episode labelled like a recorded sound-sorting rollout (``audio``: (condition, bin)
+    of the audio fed, as the rig labels a rollout)."""
     labels = {"task": "sound_sorting", "condition": condition, "scene": str(scene)}
+    if audio is not None:
+        labels["audio_condition"], labels["audio_bin"] = audio
     if outcome is not None:
         labels["outcome"] = outcome
 
@@ -83,6 +87,9 @@ def test_table_counts_successes_failures_and_pairs(rollouts):
     sp = t["scene_pairs"]
     assert (sp["pairs"], sp["all"], sp["none"]) == (3, 1, 0)
     assert sp["only"] == {"has_screw": 1, "no_screw": 1}
+    assert (sp["same_bin"], sp["different_bin"]) == (1, 1)  # scene 1 (left, left); scene 0 (left, right)
+    assert sp["vision_ceiling"] == {"max_successes": 3, "rate": 0.5, "successes_in_pairs": 4}
+    assert "swapped_audio" not in t and not any(r["swapped"] for r in t["details"])
     assert [s["scene"] for s in sp["scenes"]] == ["0", "1", "2", "3"]
     assert sp["scenes"][3] == {"scene": "3", "has_screw": "table", "no_screw": None, "successes": 0}
     d = {(r["condition"], r["scene"]): r for r in t["details"]}
@@ -100,6 +107,23 @@ def test_table_of_chosen_episodes_and_text_form(rollouts):
     assert any(line.split()[:2] == ["has_screw", "0.50"] and "2/4" in line for line in lines), text
     assert any(line.split()[:2] == ["no_screw", "0.67"] for line in lines), text
     assert "right under both 1" in text and "chance" in text
+    assert "same bin under both 1, different bins 1" in text and "at most once per pair (3 of 6)" in text
+
+
+def test_swapped_audio_rollouts_count_whether_decisions_follow_the_audio(rollouts):
+    # the fixture's plain rollouts, plus swapped ones: the policy heard the other condition
+    add_rollout(rollouts, "has_screw", 0, outcome="right", success=False, audio=("no_screw", "right"))
+    add_rollout(rollouts, "has_screw", 1, outcome="left", success=True, audio=("no_screw", "right"))
+    add_rollout(rollouts, "no_screw", 0, outcome="left", success=False, audio=("has_screw", "left"))
+    add_rollout(rollouts, "no_screw", 1, outcome="none", success=False, grasp=False, audio=("has_screw", "left"))
+    t = success_table(Dataset.open(rollouts.root))
+    f = t["swapped_audio"]
+    assert (f["episodes"], f["grasped"], f["follows_audio"], f["against_audio"], f["no_bin"]) == (4, 3, 2, 1, 0)
+    assert f["follow_rate"] == round(2 / 3, 4) and f["ci95"] == list(wilson(2, 3))
+    assert f["by_condition"]["has_screw"]["follows_audio"] == 1 and f["by_condition"]["no_screw"]["grasped"] == 1
+    sp = t["scene_pairs"]  # swapped episodes pair with swapped ones: scenes 0 and 1 once more
+    assert sp["pairs"] == 5 and [s.get("swapped_audio", False) for s in sp["scenes"]][-2:] == [True, True]
+    assert "of 3 grasped, 2 went to the audio's bin" in format_table(t)
 
 
 def test_recorded_rollouts_open_in_info(rollouts):

@@ -6,7 +6,8 @@
 
 in this process through the ``miccheck`` dispatcher (so this package never imports ``recorders``): the
 policy drives the simulated rig through the recording session, exactly as it drives the SO-101, and every
-rollout is an episode of the dataset ``OUT/rollouts``. The success table is then computed from that
+rollout is an episode of the dataset ``OUT/rollouts``. ``swap_audio`` adds ``--swap-audio``: the control in
+which each episode's policy hears the same scene under the other condition. The success table is then computed from that
 dataset (``miccheck_data.rollouts``), so a failed rollout can be opened like any recording.
 """
 from __future__ import annotations
@@ -20,13 +21,15 @@ from miccheck_data.errors import MicCheckError
 from .rollout import load_action_source
 
 
-def _summary(run: Path, source, table: dict, seed: int, episodes_per_condition: int, seconds: float) -> dict:
+def _summary(run: Path, source, table: dict, seed: int, episodes_per_condition: int, seconds: float,
+             swap_audio: bool = False) -> dict:
     """``eval_sound_sorting.json``: the keys of the old harness (read by benchmarks/) plus the table."""
     d = source.describe()
     conditions = table["conditions"]
     details = [{"condition": r["condition"], "episode": int(r["scene"]) if r["scene"].lstrip("-").isdigit() else r["scene"],
                 **{k: r[k] for k in ("episode_id", "outcome", "success", "grasped", "failure", "decision",
-                                      "impacts", "steps", "duration_s")}} for r in table["details"]]
+                                      "impacts", "steps", "duration_s", "audio_condition", "audio_bin")}}
+               for r in table["details"]]
     return {
         "run": str(run), "use_audio": d["use_audio"], "seed": seed, "control_rate_hz": d["control_rate_hz"],
         "audio_rate": d["audio_rate"], "temporal_ensemble_coeff": d["temporal_ensemble_coeff"],
@@ -36,13 +39,20 @@ def _summary(run: Path, source, table: dict, seed: int, episodes_per_condition: 
         "successes": {c: v["successes"] for c, v in conditions.items()},
         "outcomes": {c: [r["outcome"] for r in details if r["condition"] == c] for c in conditions},
         "seconds": round(seconds, 1), "dataset": table["dataset"], "details": details, "table": table,
+        "swap_audio": bool(swap_audio), "scene_pairs": {k: v for k, v in table["scene_pairs"].items() if k != "scenes"},
+        **({"swapped_audio": table["swapped_audio"]} if "swapped_audio" in table else {}),
     }
+
+
+def default_out_name(seed: int, swap_audio: bool = False) -> str:
+    """The evaluation folder's name inside the run folder: ``eval_seed<seed>[_swapped_audio]``."""
+    return f"eval_seed{seed}" + ("_swapped_audio" if swap_audio else "")
 
 
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
                      out: str | Path | None = None, save_frames: bool = True,
                      temporal_ensemble: float | None = None, n_action_steps: int | None = None,
-                     max_seconds: float | None = None) -> dict:
+                     max_seconds: float | None = None, swap_audio: bool = False) -> dict:
     """Record ``episodes_per_condition`` rollouts per condition (scene i: seed ``(seed, i)``, the same scenes
     under both conditions) into ``out/rollouts`` and write ``out/eval_sound_sorting.json`` (+ a frame strip
     and video of each condition's first rollout, ``rollout_<condition>.png`` / ``.mp4``, made from the
@@ -53,12 +63,16 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     the newest ``audio_window_s`` of each episode (all from the run's ``ACTConfig``, through
     ``PolicyActionSource``). ``temporal_ensemble``: ACT temporal ensembling with this coefficient instead
     of the run's setting; ``n_action_steps``: actions executed from each chunk before predicting again
-    (default: the run's); ``max_seconds``: episode length limit (default: the rig's, 15 s).
+    (default: the run's); ``max_seconds``: episode length limit (default: the rig's, 15 s). ``swap_audio``:
+    the swapped-audio control (each episode hears the same scene under the other condition; ``out``
+    defaults to ``RUN/eval_seed<seed>_swapped_audio``).
 
     Returns the JSON written: ``success_rate`` / ``successes`` / ``outcomes`` per condition,
     ``overall_success_rate``, ``details`` (per rollout: condition, episode (scene index), episode_id,
     outcome, success, grasped, failure, impacts, steps), ``table`` (``miccheck_data.rollouts.success_table``),
-    ``dataset``, and what ran (``use_audio``, rates, ``n_action_steps``, ``seed``).
+    ``dataset``, ``scene_pairs`` (the table's, without the per-scene list: ``same_bin``, ``vision_ceiling``),
+    ``swapped_audio`` (with ``swap_audio``: ``follow_rate`` ...), and what ran (``use_audio``, rates,
+    ``n_action_steps``, ``seed``, ``swap_audio``).
     """
     from miccheck_data import Dataset
     from miccheck_data.cli import main as miccheck
@@ -73,7 +87,7 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
 
         read_config(run, ACT)
         raise MicCheckError(run, None, "not an ACT run folder")
-    out = Path(out) if out else run / f"eval_seed{seed}"
+    out = Path(out) if out else run / default_out_name(seed, swap_audio)
     data = out / "rollouts"
     if Dataset.is_dataset(data) and len(Dataset.open(data)):
         raise MicCheckError(data, None, f"already holds {len(Dataset.open(data))} recorded rollouts: "
@@ -86,11 +100,13 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         argv += ["--n-action-steps", str(int(n_action_steps))]
     if max_seconds is not None:
         argv += ["--seconds", str(float(max_seconds))]
+    if swap_audio:
+        argv.append("--swap-audio")
     code = miccheck(argv)
     if code != 0:
         raise MicCheckError(data, None, f"recording the rollouts failed (`miccheck {' '.join(argv)}` exited {code})")
     table = success_table(data)
-    summary = _summary(run, source, table, seed, int(episodes_per_condition), time.perf_counter() - t0)
+    summary = _summary(run, source, table, seed, int(episodes_per_condition), time.perf_counter() - t0, swap_audio)
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
     if save_frames:

@@ -22,6 +22,13 @@ the SO-101 hardware rig or the stand-ins:
   passes on the simulator's events (grasp, release, cap_landed, rattle_impact);
   ``end_episode`` stores ``success`` and the labels ``outcome`` (left, right or
   none) and ``grasped``.
+* ``swap_audio`` (the swapped-audio control): a twin :class:`SoundSortingSim` of the same scene seed with
+  the other condition runs in lockstep, stepped with the same joint targets; the camera, joints and
+  outcome are the real episode's, the microphone delivers the twin's samples (recorded as the episode's
+  audio: what the policy heard). Physics does not depend on the screw, so the twin moves as the real
+  one (checked every step: ``twin_diverged_step`` in the ``sim_outcome`` event). Every episode is
+  labelled ``audio_condition`` (the condition of the audio fed: the other one when swapped) and
+  ``audio_bin`` (the bin that audio asks for), so the table counts whether decisions follow the audio.
 
 Entry points:
 
@@ -30,7 +37,8 @@ Entry points:
   rollouts of any action source (a policy), scene i of each condition from seed
   ``(seed, i)``, one action per control step, stopping on the outcome; every rollout
   is an episode labelled ``condition``, ``scene``, ``scene_seed``, ``outcome``,
-  ``grasped``, with ``success`` set (``miccheck rollout RUN --sim sound-sorting``).
+  ``grasped``, ``audio_condition``, ``audio_bin``, with ``success`` set (``miccheck rollout RUN --sim
+  sound-sorting``; ``swap_audio=True``: ``--swap-audio``).
 * :func:`record_demonstrations` ``(dataset, *, episodes, seed)``: the scripted expert
   (:class:`ExpertSource`, an action source like the leader arm) recorded through the
   session; episode i has a screw when i is even and scene ``(seed, i)``; the same
@@ -206,14 +214,18 @@ class SoundSortingRig:
 
     ``seed``: scene ``i`` is ``SoundSortingSim((seed, i), ...)``. ``stop_on_outcome``: end an episode as
     soon as the cap rests in a bin or fell (rollouts); off, an episode ends when the action source is done
-    or at the plan's length (expert demonstrations, which go on to retract the arm).
+    or at the plan's length (expert demonstrations, which go on to retract the arm). ``swap_audio``: the
+    microphone hears a twin of the scene with the other condition (the swapped-audio control).
     """
 
     def __init__(self, *, seed: int = 0, image_size: tuple[int, int] = (96, 128), camera_fps: float = 30.0,
                  control_rate_hz: float = 50.0, audio_rate: int = 48000, audio_block: int = 1024,
                  camera: str = "front", mic: str = "pin_mic", stop_on_outcome: bool = True,
-                 log_impacts: bool = True):
+                 log_impacts: bool = True, swap_audio: bool = False):
         self.seed = int(seed)
+        self.swap_audio = bool(swap_audio)
+        self.twin: SoundSortingSim | None = None  # the other condition's scene (swap_audio)
+        self.twin_diverged_step: int | None = None
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.camera_fps, self.control_rate_hz, self.audio_rate = float(camera_fps), float(control_rate_hz), int(audio_rate)
         self.stop_on_outcome, self.log_impacts = stop_on_outcome, log_impacts
@@ -256,7 +268,15 @@ class SoundSortingRig:
         while self._frame_time(self._cam_j) <= now:
             cam.publish(sim.render_at(self._frame_time(self._cam_j)), self._frame_time(self._cam_j))
             self._cam_j += 1
-        self.audio[self.mic_name].push(obs["audio"], now)
+        audio = obs["audio"]
+        if self.twin is not None:  # the same targets; the mic hears the twin
+            twin_obs = self.twin.step(self.follower.target, render=False)
+            audio = twin_obs["audio"]
+            self.twin.pop_events()
+            if self.twin_diverged_step is None and not (np.array_equal(self.twin.q, sim.q)
+                                                         and np.array_equal(self.twin.cap, sim.cap)):
+                self.twin_diverged_step = int(sim.k)
+        self.audio[self.mic_name].push(audio, now)
         for ev in sim.pop_events():
             if ev["kind"] != "rattle_impact" or self.log_impacts:
                 self._events.append((ev["time_ns"], ev["kind"], ev["data"]))
@@ -274,6 +294,12 @@ class SoundSortingRig:
                                    start_time_ns=start)
         obs = self.sim.reset()
         t0 = int(obs["time_ns"])
+        self.twin, self.twin_diverged_step = None, None
+        if self.swap_audio:
+            self.twin = SoundSortingSim((self.seed, self.scene), cond != "has_screw", image_size=self.image_size,
+                                        control_rate_hz=self.control_rate_hz, audio_rate=self.audio_rate,
+                                        start_time_ns=start)
+            self.twin.reset()
         self.follower.target = self.sim.q.copy()  # holding: the goal is where it is
         self._events = []
         self._cam_t0, self._cam_j = t0, 1
@@ -289,12 +315,18 @@ class SoundSortingRig:
 
     def end_episode(self, end_reason: str) -> dict:
         sim = self.sim
-        self._events.append((self.now_ns(), "sim_outcome", {
-            "outcome": sim.outcome(), "success": sim.success(), "steps": sim.k, "grasped": sim.grasp_count > 0,
-            "impacts": int(sim.n_impacts), "cap_state": sim.cap_state, "landed_in": sim.landed_in,
-            "cap_xyz": [round(float(v), 4) for v in sim.cap]}))
+        heard = self.twin or sim  # the scene whose audio the microphone delivered
+        data = {"outcome": sim.outcome(), "success": sim.success(), "steps": sim.k, "grasped": sim.grasp_count > 0,
+                "impacts": int(sim.n_impacts), "cap_state": sim.cap_state, "landed_in": sim.landed_in,
+                "cap_xyz": [round(float(v), 4) for v in sim.cap]}
+        if self.twin is not None:
+            data.update(swap_audio=True, fed_impacts=int(self.twin.n_impacts),
+                        twin_diverged_step=self.twin_diverged_step)
+        self._events.append((self.now_ns(), "sim_outcome", data))
         return {"success": sim.success(),
-                "labels": {"outcome": sim.outcome() or "none", "grasped": str(sim.grasp_count > 0).lower()}}
+                "labels": {"outcome": sim.outcome() or "none", "grasped": str(sim.grasp_count > 0).lower(),
+                           "audio_condition": "has_screw" if heard.has_screw else "no_screw",
+                           "audio_bin": heard.correct_bin}}
 
     def session(self, dataset, action_source, **kwargs) -> RecordingSession:
         """A :class:`RecordingSession` on this rig (its clock, its hooks, robot type ``so101_sim``)."""
@@ -349,14 +381,19 @@ def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIO
 
 def run_sound_sorting(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
                       conditions=CONDITIONS, max_seconds: float = 15.0, status=False, task: str | None = None,
-                      image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
+                      image_size: tuple[int, int] = (96, 128), swap_audio: bool = False,
+                      **rig_kwargs) -> list[EpisodeResult]:
     """Closed-loop rollouts of ``action_source`` on the simulated rig, one recorded episode each.
+
+    ``swap_audio``: each episode's microphone hears the same scene under the other condition (the
+    swapped-audio control; labels ``audio_condition`` / ``audio_bin`` say which).
 
     ``status``: False (quiet), True (status lines on stderr) or a stream. Returns the session's
     results (``success``, ``labels`` with ``condition``/``scene``/``outcome``, ``path``), in plan
     order: all episodes of the first condition, then the next.
     """
-    rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=True, **rig_kwargs)
+    rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=True, swap_audio=swap_audio,
+                          **rig_kwargs)
     plans = rollout_plans(episodes_per_condition=episodes_per_condition, seed=seed, conditions=conditions,
                           max_seconds=max_seconds, task=task)
     stream = None if isinstance(status, bool) else status
