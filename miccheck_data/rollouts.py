@@ -36,7 +36,7 @@ from pathlib import Path
 from .dataset import Dataset
 from .reader import EpisodeReader
 
-__all__ = ["BINS", "wilson", "episode_outcome", "success_table", "format_table"]
+__all__ = ["BINS", "wilson", "episode_outcome", "follows_audio", "success_table", "format_table"]
 
 #: Outcomes that are a decision (a bin); any other outcome is a cap that ended in no bin.
 BINS = ("left", "right")
@@ -98,8 +98,9 @@ def _counts(rows: list[dict]) -> dict:
             "ci95": list(wilson(k, n)), **failures, "unjudged": len(rows) - n}
 
 
-def _follows(rows: list[dict], bins) -> dict:
-    """Swapped-audio rows: of those grasped, how many ended in the bin the fed audio asks for."""
+def follows_audio(rows: list[dict], bins=BINS) -> dict:
+    """Swapped-audio rows (:func:`episode_outcome`): of those grasped, how many ended in the bin the fed audio
+    asks for (``follows_audio``), in the other bin (``against_audio``) or in none; ``follow_rate`` of grasped."""
     grasped = [r for r in rows if r["grasped"] and r["audio_bin"] is not None]
     k = sum(r["outcome"] == r["audio_bin"] for r in grasped)
     against = sum(r["outcome"] in bins and r["outcome"] != r["audio_bin"] for r in grasped)
@@ -181,8 +182,8 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     }
     swapped = [r for r in rows if r["swapped"]]
     if swapped:
-        table["swapped_audio"] = {**_follows(swapped, bins), "by_condition": {
-            c: _follows([r for r in swapped if r["condition"] == c], bins) for c in conditions}}
+        table["swapped_audio"] = {**follows_audio(swapped, bins), "by_condition": {
+            c: follows_audio([r for r in swapped if r["condition"] == c], bins) for c in conditions}}
     table["details"] = rows
     return table
 
