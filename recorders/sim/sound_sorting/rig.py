@@ -22,6 +22,13 @@ the SO-101 hardware rig or the stand-ins:
   passes on the simulator's events (grasp, release, cap_landed, rattle_impact);
   ``end_episode`` stores ``success`` and the labels ``outcome`` (left, right or
   none) and ``grasped``.
+* ``swap_audio`` (the swapped-audio control): a twin :class:`SoundSortingSim` of the same scene seed with
+  the other condition runs in lockstep, stepped with the same joint targets; the camera, joints and
+  outcome are the real episode's, the microphone delivers the twin's samples (recorded as the episode's
+  audio: what the policy heard). Physics does not depend on the screw, so the twin moves as the real
+  one (checked every step: ``twin_diverged_step`` in the ``sim_outcome`` event). Every episode is
+  labelled ``audio_condition`` (the condition of the audio fed: the other one when swapped) and
+  ``audio_bin`` (the bin that audio asks for), so the table counts whether decisions follow the audio.
 
 Entry points:
 
@@ -30,7 +37,8 @@ Entry points:
   rollouts of any action source (a policy), scene i of each condition from seed
   ``(seed, i)``, one action per control step, stopping on the outcome; every rollout
   is an episode labelled ``condition``, ``scene``, ``scene_seed``, ``outcome``,
-  ``grasped``, with ``success`` set (``miccheck rollout RUN --sim sound-sorting``).
+  ``grasped``, ``audio_condition``, ``audio_bin``, with ``success`` set (``miccheck rollout RUN --sim
+  sound-sorting``; ``swap_audio=True``: ``--swap-audio``).
 * :func:`record_demonstrations` ``(dataset, *, episodes, seed)``: the scripted expert
   (:class:`ExpertSource`, an action source like the leader arm) recorded through the
   session; episode i has a screw when i is even and scene ``(seed, i)``; the same
@@ -43,162 +51,16 @@ from fractions import Fraction
 
 import numpy as np
 
-from miccheck_data.writer import AudioSpec, CameraSpec
-
-from ...audio import TimedBlock, dbfs
-from ...camera import Frame
 from ...session import EpisodePlan, EpisodeResult, RecordingSession
 from .env import SoundSortingSim
 from .expert import ScriptedExpert
-from .world import JOINT_NAMES, LABELS_BASE
+from .rig_devices import NS, SimCamera, SimClock, SimFollower, SimMicrophone
+from .world import LABELS_BASE
 
 __all__ = ["ExpertSource", "SoundSortingRig", "record_demonstrations", "run_sound_sorting", "rollout_plans"]
 
-NS = 1_000_000_000
 CONDITIONS = ("has_screw", "no_screw")
 NOTES = "simulated; gripper joint in percent (0 closed, 100 open)"
-
-
-class SimClock:
-    """The simulation's time; ``sleep_until`` steps the simulation there."""
-
-    stepped = True
-
-    def __init__(self, rig: "SoundSortingRig"):
-        self.rig = rig
-
-    def now_ns(self) -> int:
-        return self.rig.now_ns()
-
-    def sleep_until(self, t_ns: int) -> None:
-        self.rig.advance_to(t_ns)
-
-
-class SimFollower:
-    """The simulated arm as a follower: joints in deg (gripper %), :data:`JOINT_NAMES` order; no bus."""
-
-    joint_names = JOINT_NAMES
-    bus = None
-
-    def __init__(self, rig: "SoundSortingRig"):
-        self.rig = rig
-        self.target: np.ndarray | None = None
-
-    def read_joints(self) -> np.ndarray:
-        return self.rig.sim.q.astype(np.float32)
-
-    def write_joints(self, goal) -> np.ndarray:
-        g = np.asarray(goal, dtype=np.float64).reshape(-1)
-        if g.shape != (len(JOINT_NAMES),) or not np.all(np.isfinite(g)):
-            raise ValueError(f"goal must be {len(JOINT_NAMES)} finite joint targets, got {goal!r}")
-        self.target = g
-        return g.astype(np.float32)
-
-
-class SimCamera:
-    """Frames the rig renders at the camera's own times (``publish``); the camera interface of the session."""
-
-    def __init__(self, name: str, width: int, height: int, fps: float):
-        self.name, self.width, self.height, self.fps = name, int(width), int(height), float(fps)
-        self.delivered = self.dropped = 0
-        self.last_frame_ns: int | None = None
-        self.error: str | None = None
-        self._latest: Frame | None = None
-        self._queue: list[Frame] = []
-
-    @property
-    def period_ns(self) -> int:
-        return int(NS / self.fps)
-
-    @property
-    def spec(self) -> CameraSpec:
-        return CameraSpec(width=self.width, height=self.height, fps=self.fps, device=self.device_info())
-
-    def device_info(self) -> dict:
-        return {"source": "SoundSortingSim"}
-
-    def publish(self, rgb: np.ndarray, time_ns: int) -> None:
-        self._latest = Frame(self.delivered, int(time_ns), rgb, None)
-        self._queue.append(self._latest)
-        self.delivered += 1
-        self.last_frame_ns = int(time_ns)
-
-    def latest(self) -> Frame | None:
-        return self._latest
-
-    def drain(self) -> list[Frame]:
-        out, self._queue = self._queue, []
-        return out
-
-    def start(self) -> "SimCamera":
-        return self
-
-    def stop(self) -> None:
-        pass
-
-
-class SimMicrophone:
-    """The simulated pin mic: samples pushed per step, delivered in fixed blocks with exact host times."""
-
-    latency_ns = 0
-
-    def __init__(self, name: str, sample_rate: int, blocksize: int, history_s: float = 2.0):
-        self.name, self.sample_rate, self.blocksize, self.channels = name, int(sample_rate), int(blocksize), 1
-        self.history_n = int(round(history_s * sample_rate))
-        self.level_dbfs = -np.inf
-        self.last_arrival_ns: int | None = None
-        self.finalized_until_ns: int | None = None
-        self._ready: list[TimedBlock] = []
-        self.reset(None, None)
-
-    @property
-    def spec(self) -> AudioSpec:
-        return AudioSpec(self.sample_rate, 1, self.device_info())
-
-    def device_info(self) -> dict:
-        return {"source": "SoundSortingSim", "blocksize": self.blocksize}
-
-    def reset(self, sim, now_ns: int | None) -> None:
-        """A new episode: no pending samples, silence in the history (the stream restarts at sample 0)."""
-        self.sim = sim
-        self._pending = np.zeros((0, 1), np.int16)
-        self._first = 0  # episode sample index of the first pending sample
-        self._history = np.zeros((self.history_n, 1), np.int16)
-        if now_ns is not None:
-            self.last_arrival_ns = now_ns  # the stream (re)starts now: not a stall
-
-    def push(self, pcm: np.ndarray, now_ns: int) -> None:
-        """The samples of one step (int16 (n, 1)); whole blocks become ready."""
-        m = min(len(pcm), self.history_n)
-        if m:
-            self._history = np.concatenate([self._history[m:], pcm[-m:]])
-        self._pending = np.concatenate([self._pending, pcm])
-        b = self.blocksize
-        while len(self._pending) >= b:
-            block, self._pending = self._pending[:b], self._pending[b:]
-            t = self.sim.sample_time_ns(self._first)
-            self._ready.append(TimedBlock(block, t, self._first, 0, now_ns))
-            self._first += b
-            self.finalized_until_ns = self.sim.sample_time_ns(self._first)
-            self.last_arrival_ns = now_ns
-            self.level_dbfs = dbfs(block)
-
-    def read_blocks(self, now_ns: int | None = None) -> list[TimedBlock]:
-        out, self._ready = self._ready, []
-        return out
-
-    def latest_samples(self, seconds: float) -> np.ndarray:
-        """The newest ``seconds`` (int16 (n, 1), n = round(seconds * rate)), oldest first, zeros before the start."""
-        n = int(round(seconds * self.sample_rate))
-        if n <= self.history_n:
-            return self._history[self.history_n - n:].copy()
-        return np.concatenate([np.zeros((n - self.history_n, 1), np.int16), self._history])
-
-    def start(self) -> "SimMicrophone":
-        return self
-
-    def stop(self) -> None:
-        pass
 
 
 class SoundSortingRig:
@@ -206,14 +68,18 @@ class SoundSortingRig:
 
     ``seed``: scene ``i`` is ``SoundSortingSim((seed, i), ...)``. ``stop_on_outcome``: end an episode as
     soon as the cap rests in a bin or fell (rollouts); off, an episode ends when the action source is done
-    or at the plan's length (expert demonstrations, which go on to retract the arm).
+    or at the plan's length (expert demonstrations, which go on to retract the arm). ``swap_audio``: the
+    microphone hears a twin of the scene with the other condition (the swapped-audio control).
     """
 
     def __init__(self, *, seed: int = 0, image_size: tuple[int, int] = (96, 128), camera_fps: float = 30.0,
                  control_rate_hz: float = 50.0, audio_rate: int = 48000, audio_block: int = 1024,
                  camera: str = "front", mic: str = "pin_mic", stop_on_outcome: bool = True,
-                 log_impacts: bool = True):
+                 log_impacts: bool = True, swap_audio: bool = False):
         self.seed = int(seed)
+        self.swap_audio = bool(swap_audio)
+        self.twin: SoundSortingSim | None = None  # the other condition's scene (swap_audio)
+        self.twin_diverged_step: int | None = None
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.camera_fps, self.control_rate_hz, self.audio_rate = float(camera_fps), float(control_rate_hz), int(audio_rate)
         self.stop_on_outcome, self.log_impacts = stop_on_outcome, log_impacts
@@ -256,7 +122,15 @@ class SoundSortingRig:
         while self._frame_time(self._cam_j) <= now:
             cam.publish(sim.render_at(self._frame_time(self._cam_j)), self._frame_time(self._cam_j))
             self._cam_j += 1
-        self.audio[self.mic_name].push(obs["audio"], now)
+        audio = obs["audio"]
+        if self.twin is not None:  # the same targets; the mic hears the twin
+            twin_obs = self.twin.step(self.follower.target, render=False)
+            audio = twin_obs["audio"]
+            self.twin.pop_events()
+            if self.twin_diverged_step is None and not (np.array_equal(self.twin.q, sim.q)
+                                                         and np.array_equal(self.twin.cap, sim.cap)):
+                self.twin_diverged_step = int(sim.k)
+        self.audio[self.mic_name].push(audio, now)
         for ev in sim.pop_events():
             if ev["kind"] != "rattle_impact" or self.log_impacts:
                 self._events.append((ev["time_ns"], ev["kind"], ev["data"]))
@@ -274,6 +148,12 @@ class SoundSortingRig:
                                    start_time_ns=start)
         obs = self.sim.reset()
         t0 = int(obs["time_ns"])
+        self.twin, self.twin_diverged_step = None, None
+        if self.swap_audio:
+            self.twin = SoundSortingSim((self.seed, self.scene), cond != "has_screw", image_size=self.image_size,
+                                        control_rate_hz=self.control_rate_hz, audio_rate=self.audio_rate,
+                                        start_time_ns=start)
+            self.twin.reset()
         self.follower.target = self.sim.q.copy()  # holding: the goal is where it is
         self._events = []
         self._cam_t0, self._cam_j = t0, 1
@@ -289,12 +169,18 @@ class SoundSortingRig:
 
     def end_episode(self, end_reason: str) -> dict:
         sim = self.sim
-        self._events.append((self.now_ns(), "sim_outcome", {
-            "outcome": sim.outcome(), "success": sim.success(), "steps": sim.k, "grasped": sim.grasp_count > 0,
-            "impacts": int(sim.n_impacts), "cap_state": sim.cap_state, "landed_in": sim.landed_in,
-            "cap_xyz": [round(float(v), 4) for v in sim.cap]}))
+        heard = self.twin or sim  # the scene whose audio the microphone delivered
+        data = {"outcome": sim.outcome(), "success": sim.success(), "steps": sim.k, "grasped": sim.grasp_count > 0,
+                "impacts": int(sim.n_impacts), "cap_state": sim.cap_state, "landed_in": sim.landed_in,
+                "cap_xyz": [round(float(v), 4) for v in sim.cap]}
+        if self.twin is not None:
+            data.update(swap_audio=True, fed_impacts=int(self.twin.n_impacts),
+                        twin_diverged_step=self.twin_diverged_step)
+        self._events.append((self.now_ns(), "sim_outcome", data))
         return {"success": sim.success(),
-                "labels": {"outcome": sim.outcome() or "none", "grasped": str(sim.grasp_count > 0).lower()}}
+                "labels": {"outcome": sim.outcome() or "none", "grasped": str(sim.grasp_count > 0).lower(),
+                           "audio_condition": "has_screw" if heard.has_screw else "no_screw",
+                           "audio_bin": heard.correct_bin}}
 
     def session(self, dataset, action_source, **kwargs) -> RecordingSession:
         """A :class:`RecordingSession` on this rig (its clock, its hooks, robot type ``so101_sim``)."""
@@ -349,14 +235,19 @@ def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIO
 
 def run_sound_sorting(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
                       conditions=CONDITIONS, max_seconds: float = 15.0, status=False, task: str | None = None,
-                      image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
+                      image_size: tuple[int, int] = (96, 128), swap_audio: bool = False,
+                      **rig_kwargs) -> list[EpisodeResult]:
     """Closed-loop rollouts of ``action_source`` on the simulated rig, one recorded episode each.
+
+    ``swap_audio``: each episode's microphone hears the same scene under the other condition (the
+    swapped-audio control; labels ``audio_condition`` / ``audio_bin`` say which).
 
     ``status``: False (quiet), True (status lines on stderr) or a stream. Returns the session's
     results (``success``, ``labels`` with ``condition``/``scene``/``outcome``, ``path``), in plan
     order: all episodes of the first condition, then the next.
     """
-    rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=True, **rig_kwargs)
+    rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=True, swap_audio=swap_audio,
+                          **rig_kwargs)
     plans = rollout_plans(episodes_per_condition=episodes_per_condition, seed=seed, conditions=conditions,
                           max_seconds=max_seconds, task=task)
     stream = None if isinstance(status, bool) else status
