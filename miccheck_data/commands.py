@@ -1,4 +1,4 @@
-"""Data subcommands beyond the schema tools: imports, Hub export and publishing.
+"""Data subcommands beyond the schema tools: imports, the HTML viewer, Hub export and publishing.
 
 (``synth``, the simulated datasets, comes from ``recorders``: ``recorders/sim/cli.py``.)
 """
@@ -23,6 +23,16 @@ def cmd_import_wav(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from .viewer import write_view
+
+    pages = write_view(args.path, args.out)
+    total = sum(p.stat().st_size for p in pages)
+    more = f" and {len(pages) - 1} episode pages beside it" if len(pages) > 1 else ""
+    print(f"wrote {pages[0]}{more} ({total / 1e6:.1f} MB); open it in a browser")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("import-wav", help="import a folder of audio files as episodes")
     p.add_argument("folder", type=Path)
@@ -32,6 +42,13 @@ def register(sub) -> None:
     p.add_argument("--label-key", default="object", help="label key for an unnamed group or folder names")
     p.add_argument("--test-regex", help="files whose name matches form the 'test' split, the rest 'train'")
     p.set_defaults(func=cmd_import_wav)
+
+    p = sub.add_parser("view", help="write a self-contained HTML page of an episode, or of a dataset and each "
+                                    "of its episodes (frames, waveform, spectrogram, joints, events, audio)")
+    p.add_argument("path", type=Path, help="an episode file or a dataset folder")
+    p.add_argument("--out", type=Path, help="the page to write (default: <file stem>.html, or "
+                                            "<folder>-view/index.html with the episode pages beside it)")
+    p.set_defaults(func=cmd_view)
 
     _register_hub(sub)
 
