@@ -1,7 +1,7 @@
 """Under CI, a test that skips because a real-path stand-in is missing fails instead.
 
 The stand-ins (the PulseAudio null sink behind tests marked ``pulseaudio``, the pseudo-terminal servo
-bus behind tests marked ``standin``) replace real devices so that the real code paths run in the suite.
+bus behind tests marked ``standin``, headless Chromium behind tests marked ``browser``) replace real devices so that the real code paths run in the suite.
 On a developer's machine such a test skips with its reason; when ``CI`` is set (``CI=true``, as CI
 services and ``.ci/run`` set it) the skip becomes a failure, so a missing system package cannot turn
 the real-device tests into silent skips. ``tests/conftest.py`` imports the hook.
@@ -12,7 +12,7 @@ import os
 
 import pytest
 
-STANDIN_MARKERS = ("pulseaudio", "standin")
+STANDIN_MARKERS = ("pulseaudio", "standin", "browser")
 
 
 def under_ci() -> bool:
@@ -34,4 +34,4 @@ def pytest_runtest_makereport(item, call):
     report.outcome = "failed"
     report.longrepr = (f"CI is set, but this '{marker}' test skipped: {reason}\n"
                        "A real-path stand-in did not start; .ci/run installs and starts them "
-                       "(libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins, .ci/start-pulseaudio).")
+                       "(libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins chromium, .ci/start-pulseaudio).")

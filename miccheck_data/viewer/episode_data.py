@@ -9,7 +9,7 @@ through ``text.printable`` here; the page sets them as text, never as markup.
 Size budget (the page is one file): audio as a mono 16-bit WAV at up to ``Budget.audio_rate`` Hz (24 kHz),
 lower when the recording would exceed ``Budget.audio_bytes`` (3 MB, about 62 s at 24 kHz); at most
 ``Budget.frames`` frames per camera (evenly spaced), each at most ``Budget.frame_width`` pixels wide;
-at most ``Budget.robot_points`` joint samples. A typical 10 s sound-sorting episode is about 1.3 MB.
+at most ``Budget.robot_points`` joint samples. A typical 10 s sound-sorting episode (128x96 camera, 48 kHz mic) is about 1.5 MB.
 """
 from __future__ import annotations
 
