@@ -196,11 +196,11 @@ scrub.max = String(dur);
 function setTime(t, fromAudio) {
   t = Math.max(0, Math.min(dur, Number(t) || 0));
   time = t;
-  root.dataset.time = t.toFixed(4);
+  root.dataset.time = String(t);
   scrub.value = String(t);
   const x = t / dur;
   cursor.style.left = (x * 100) + "%";
-  cursor.dataset.x = x.toFixed(5);
+  cursor.dataset.x = String(x);
   clock.textContent = t.toFixed(3) + " / " + dur.toFixed(3) + " s";
   for (const v of cams) {
     if (!v.cam.frames.length) continue;
