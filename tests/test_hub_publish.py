@@ -81,7 +81,7 @@ def test_publish_tags_and_loads_back(hub, env, mixed, tmp_path):
     repo = hub.repo("lab/mixed")
     assert repo["private"] is True
     files = hub.files("lab/mixed")
-    assert {"README.md", "miccheck_export.json", ".gitattributes"} <= set(files)
+    assert {"README.md", "miccheck_export.json", ".gitattributes", "spectrogram_preview.png"} <= set(files)
     assert all(any(p.startswith(d) for p in files) for d in DATA_FILES)
     assert hub.tags("lab/mixed") == {f"schema-v{SCHEMA_VERSION}": hub.head("lab/mixed")}
     msgs = [c["message"] for c in hub.commits("lab/mixed")]

@@ -148,7 +148,8 @@ def _load(out, config, cache, **kw):
 # ---------------------------------------------------------------------------------------------- tests
 def test_export_folder_card_and_marker(exported, mixed):
     out, meta = exported
-    assert sorted(p.name for p in out.iterdir()) == ["README.md", "data", "miccheck_export.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "data", "miccheck_export.json",
+                                                     "spectrogram_preview.png"]
     assert not list(out.parent.glob(".*partial*"))
     assert set(meta["configs"]) == {"episodes", "frames", "front_frames"}
     assert len(meta["configs"]["frames"]["files"]) >= 2 and len(meta["configs"]["front_frames"]["files"]) >= 2
@@ -164,6 +165,18 @@ def test_export_folder_card_and_marker(exported, mixed):
     assert header["miccheck"]["schema_version"] == SCHEMA_VERSION and "robotics" in header["task_categories"]
     assert {d["config_name"] for d in header["dataset_info"]} == set(meta["configs"])
     assert "3 episodes" in card and "## Clocks and samples" in card
+    # the card shows a spectrogram preview, an image file of the export (a PNG, the same bytes each time)
+    assert "](spectrogram_preview.png)" in card
+    png = (out / "spectrogram_preview.png").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 10_000
+    from miccheck_data.viewer.card_preview import preview_png
+
+    readers = mixed.checked_readers()
+    try:
+        assert preview_png(readers) == png
+    finally:
+        for ep in readers:
+            ep.close()
     assert meta["dataset"]["splits"] == mixed.manifest["splits"] and meta["episodes"] == 3
 
 

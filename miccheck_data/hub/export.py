@@ -4,6 +4,7 @@ Layout of the folder (``miccheck export hf DATASET OUT``)::
 
     OUT/
       README.md                        dataset card: YAML header (configs, features, license, tags) + description
+      spectrogram_preview.png          log-Mel spectrograms of a few episodes, shown in the card (when any has audio)
       miccheck_export.json             completion marker, written last: format, schema version, manifest,
                                        every data file with its row count and SHA-256
       data/episodes/train-00000-of-00001.parquet      config "episodes": one row per episode
@@ -374,7 +375,8 @@ def _camera_table(ep: EpisodeReader, index: int, cam: str, start_ns: int, lo: in
 
 
 # --------------------------------------------------------------------------------------------- card
-def _card(ds: Dataset, meta: dict, feats: dict, rows: dict, license: str, pretty_name: str | None) -> str:
+def _card(ds: Dataset, meta: dict, feats: dict, rows: dict, license: str, pretty_name: str | None,
+          preview: str | None = None) -> str:
     from datasets.info import DatasetInfo, DatasetInfosDict
     from datasets.splits import SplitDict, SplitInfo
     from huggingface_hub import DatasetCardData
@@ -416,6 +418,7 @@ def _card(ds: Dataset, meta: dict, feats: dict, rows: dict, license: str, pretty
         splits=", ".join(f"{md(k)} ({len(v)} episodes)" for k, v in ds.manifest["splits"].items()) or "none",
         schema=meta["schema_version"], config_rows=config_rows, tag=schema_tag(meta["schema_version"]),
         first_config=next(iter(feats)), license=md(license),
+        preview=f"\n![Log-Mel spectrograms of a few episodes (time across, Mel bin up)]({preview})\n" if preview else "",
     )
     return f"---\n{card_data.to_yaml()}\n---\n{body}"
 
@@ -442,7 +445,7 @@ the arm's joints; every stream keeps its own rate and host timestamps.
 {labels}
 - MicCheck manifest splits: {splits} (the `splits` column; every config has the single split `train`).
 - Episode schema **{schema}** (git tag `{tag}`). License: {license}.
-
+{preview}
 ## Configs
 
 | config | rows | what a row is |
@@ -548,8 +551,13 @@ def export_hf(dataset, out: str | Path, *, license: str = "cc-by-4.0", pretty_na
                 "configs": {name: {"rows": sum(f["rows"] for f in files[name]), "files": files[name]} for name in feats},
                 "writer": library_version(),
             }
+            from ..viewer.card_preview import PREVIEW_NAME, preview_png
+
+            png = preview_png(readers)
+            if png is not None:
+                (root / PREVIEW_NAME).write_bytes(png)
             (root / CARD_NAME).write_text(_card(ds, meta, feats, {k: meta["configs"][k]["rows"] for k in feats},
-                                                license, pretty_name))
+                                                license, pretty_name, PREVIEW_NAME if png is not None else None))
             (root / MARKER_NAME).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
         return meta
     finally:

@@ -79,5 +79,5 @@ def preview_figure_png(panels: list[tuple[str, np.ndarray, int, int]], *, width_
         fig.colorbar(im, ax=ax, label="dB", pad=0.01).ax.tick_params(labelsize=7)
     axes[-1].set_xlabel("time (s)", fontsize=8)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png")
+    fig.savefig(buf, format="png", metadata={"Software": None})  # no version or date: same data, same bytes
     return buf.getvalue()
