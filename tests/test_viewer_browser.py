@@ -93,14 +93,17 @@ def test_cursor_follows_audio_playback(browser, tmp_path):
     button = _rect(browser, "#play")
     browser.click(button["left"] + 4, button["top"] + 4)
     browser.wait_for("+viewer.dataset.time > 0.3", timeout_s=10)
-    s = _state(browser)
+    s = _state(browser)  # only playback moves the cursor here; it trails the audio by an animation frame
     assert s["playing"] == "1" and not s["paused"]
-    assert s["time"] == pytest.approx(s["audio"], abs=0.1)  # the cursor is the audio's position
+    assert 0 <= s["audio"] - s["time"] < 0.5
     _check_shows(s, data, s["time"])
-    browser.click(button["left"] + 4, button["top"] + 4)  # pause
+    browser.click(button["left"] + 4, button["top"] + 4)  # pause: the cursor rests where the sound stopped
     paused = _state(browser)
+    assert paused["playing"] == "0" and paused["paused"] and paused["time"] >= s["time"]
+    assert paused["time"] == pytest.approx(paused["audio"], abs=1e-6)  # audio starts at the episode start
+    _check_shows(paused, data, paused["time"])
     time.sleep(0.3)
-    assert paused["playing"] == "0" and paused["paused"] and _state(browser)["time"] == paused["time"]
+    assert _state(browser)["time"] == paused["time"]
 
 
 def test_markup_from_the_file_runs_nothing(browser, tmp_path):

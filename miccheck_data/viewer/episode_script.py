@@ -242,7 +242,10 @@ function start() {
   } else clockStart = [performance.now(), time];
   requestAnimationFrame(frame);
 }
-function stop() { root.dataset.playing = "0"; play.textContent = "play"; audio.pause(); }
+function stop() {
+  root.dataset.playing = "0"; play.textContent = "play"; audio.pause();
+  if (D.audio && D.audio.src) setTime(audioToTime(audio.currentTime), true);  // the cursor rests where the sound stopped
+}
 play.addEventListener("click", () => (root.dataset.playing === "1" ? stop() : start()));
 audio.addEventListener("ended", stop);
 document.addEventListener("keydown", function (e) {
