@@ -120,13 +120,12 @@ function axisLane() {
   const g = lane("", 22);
   const step = [0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 30, 60, 120, 300, 600].find(s => dur / s <= 12) || 1200;
   g.fillStyle = "#333"; g.font = "11px sans-serif";
-  let last = 0;
   for (let s = 0; s <= dur + 1e-9; s += step) {
-    last = s / dur * W;
-    g.fillRect(last, 0, 1, 6);
-    g.fillText(String(Math.round(s * 1000) / 1000), last + 2, 17);
+    const x = s / dur * W;
+    g.fillRect(x, 0, 1, 6);
+    g.fillText(String(Math.round(s * 1000) / 1000), x + 2, 17);
   }
-  g.fillText("time (s)", last < W - 90 ? W - 50 : last + 40, 17);
+  g.fillText("time (s)", Math.min(step, dur) / dur * W / 2 - 20, 17);  // ticks are >= 100 columns apart
 }
 if (D.spectrogram) {
   const img = make("img", "lane"); img.id = "spec"; img.alt = "log-Mel spectrogram"; img.src = D.spectrogram;
