@@ -28,7 +28,8 @@ def cmd_view(args) -> int:
 
     pages = write_view(args.path, args.out)
     total = sum(p.stat().st_size for p in pages)
-    more = f" and {len(pages) - 1} episode pages beside it" if len(pages) > 1 else ""
+    n = len(pages) - 1
+    more = f" and {n} episode page{'s' * (n != 1)} beside it" if n else ""
     print(f"wrote {pages[0]}{more} ({total / 1e6:.1f} MB); open it in a browser")
     return 0
 
