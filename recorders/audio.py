@@ -377,6 +377,9 @@ class AudioSourceBase:
         self.peak_dbfs = -math.inf
         self._level_buf: collections.deque = collections.deque(maxlen=10)
         self.recent = SampleRing(self.sample_rate, self.channels)
+        #: ``fn(pcm, position, arrival_ns)`` called by :meth:`read_blocks` for each block as it is read,
+        #: before the clock's look-ahead (a live listener; see :mod:`recorders.listen`). Keep them cheap.
+        self.taps: list[Callable[[np.ndarray, int, int], None]] = []
         self.running = False
 
     # -- producer side (callback thread): copy + time + count, nothing else
@@ -399,6 +402,8 @@ class AudioSourceBase:
             pcm, arrival, pos, overflow = raw.popleft()
             self._level_buf.append(pcm)
             self.recent.push(pcm)
+            for tap in self.taps:
+                tap(pcm, pos, arrival)
             out.extend(self.clock.push(pcm, arrival, position=pos, overflow=overflow))
         out.extend(self.clock.pop_ready(time.monotonic_ns() if now_ns is None else now_ns))
         if self._level_buf:

@@ -1,5 +1,5 @@
 """Recording subcommands of ``miccheck`` (devices, calibrate, record; rollout in ``recorders/rollout.py``,
-synth in ``recorders/sim/cli.py``).
+listen in ``recorders/listen_cli.py``, synth in ``recorders/sim/cli.py``).
 
 Loaded through the ``miccheck.commands`` entry point; handlers import the
 heavy modules (OpenCV, PortAudio, h5py) only when they run.
@@ -101,6 +101,10 @@ def register(sub) -> None:
     from .rollout import register as register_rollout
 
     register_rollout(sub)
+
+    from .listen_cli import register as register_listen
+
+    register_listen(sub)
 
 
 def _unavailable(name: str, reason: str) -> int:

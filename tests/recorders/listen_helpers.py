@@ -1,0 +1,96 @@
+"""Helpers for the ``miccheck listen`` tests and benchmark: a tiny trained Mel-CNN on synthetic tones, clips
+with known onsets, and a ``miccheck.classifiers`` registration for a worktree whose installed metadata
+predates the entry point.
+
+Classes: ``glass_cup`` (a ringing ~3.2 kHz partial, taps every 0.5 s), ``wooden_table`` (a ~180 Hz thump,
+taps every 0.5 s) and ``blank`` (faint noise), all at 48 kHz like the microphone.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import numpy as np
+
+SR = 48_000
+CLASSES = ("glass_cup", "wooden_table", "blank")
+ENTRY_POINT = "melcnn = miccheck_models.melcnn.live:load_classifier"
+
+
+def tone(kind: str, rng, n: int, *, noise: float = 30.0) -> np.ndarray:
+    """int16 (n,) of one class (taps every 0.5 s from sample 0)."""
+    t = np.arange(n) / SR
+    if kind == "glass_cup":
+        x = 0.3 * np.sin(2 * np.pi * rng.uniform(3000, 3400) * t) * np.exp(-3 * (t % 0.5))
+    elif kind == "wooden_table":
+        x = 0.5 * np.sin(2 * np.pi * rng.uniform(150, 220) * t) * np.exp(-8 * (t % 0.5))
+    else:
+        x = 0.002 * rng.normal(size=n)
+    return np.clip(x * 32767 + rng.normal(0, noise, n), -32768, 32767).astype(np.int16)
+
+
+def make_tone_dataset(root: Path, *, takes: int = 5, seconds: float = 2.0, seed: int = 0):
+    from miccheck_data import AudioSpec, Dataset
+
+    ds = Dataset.create(root)
+    rng = np.random.default_rng(seed)
+    with ds.deferred():
+        for kind in CLASSES:
+            for _ in range(takes):
+                with ds.new_episode(labels={"object": kind, "interaction": "tap"},
+                                    audio={"mic": AudioSpec(SR, 1)}) as w:
+                    w.append_audio("mic", tone(kind, rng, int(seconds * SR))[:, None], 5_000_000_000)
+    return Dataset.open(root)
+
+
+def train_tiny_run(root: Path, *, epochs: int = 4, seed: int = 1) -> Path:
+    """A Mel-CNN run folder trained on :func:`make_tone_dataset` (a few seconds on one core)."""
+    from miccheck_models.melcnn.train import TrainConfig, train_melcnn
+
+    ds = make_tone_dataset(root / "tones")
+    run = root / "run"
+    train_melcnn(ds.root, run, train_cfg=TrainConfig(epochs=epochs, num_workers=0, seed=seed, augment=False,
+                                                     patience=None), progress=False)
+    return run
+
+
+def clip_with_onsets(kinds, *, lead_s: float = 1.5, sound_s: float = 1.5, gap_s: float = 1.5, seed: int = 7):
+    """int16 (n,) of silence-ish noise with a ``sound_s`` stretch of each kind after ``lead_s`` and between
+    ``gap_s`` gaps; returns (pcm, [(onset sample, kind), ...])."""
+    rng = np.random.default_rng(seed)
+    parts, onsets, pos = [tone("blank", rng, int(lead_s * SR))], [], int(lead_s * SR)
+    for kind in kinds:
+        onsets.append((pos, kind))
+        parts.append(tone(kind, rng, int(sound_s * SR)))
+        parts.append(tone("blank", rng, int(gap_s * SR)))
+        pos += int(sound_s * SR) + int(gap_s * SR)
+    return np.concatenate(parts), onsets
+
+
+def classifier_entry_point_env(tmp: Path) -> dict:
+    """Environment for a ``miccheck`` subprocess that finds the ``melcnn`` classifier entry point.
+
+    Where the installed package metadata already has it (after the pyproject change is installed), the
+    environment is unchanged; otherwise a minimal ``.dist-info`` folder on PYTHONPATH registers it.
+    """
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])
+    paths = [root]
+    if not any(e.name == "melcnn" for e in entry_points(group="miccheck.classifiers")):
+        info = tmp / "ep_site" / "miccheck_listen_test-0.dist-info"
+        info.mkdir(parents=True, exist_ok=True)
+        (info / "METADATA").write_text("Metadata-Version: 2.1\nName: miccheck-listen-test\nVersion: 0\n")
+        (info / "entry_points.txt").write_text(f"[miccheck.classifiers]\n{ENTRY_POINT}\n")
+        paths.insert(0, str(tmp / "ep_site"))
+    env["PYTHONPATH"] = os.pathsep.join(paths + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return env
+
+
+def register_in_process(tmp: Path, monkeypatch) -> None:
+    """The same registration for this process (``sys.path``), undone by ``monkeypatch``."""
+    env = classifier_entry_point_env(tmp)
+    for p in reversed(env["PYTHONPATH"].split(os.pathsep)):
+        if p and p not in sys.path:
+            monkeypatch.syspath_prepend(p)
