@@ -45,27 +45,32 @@ def make_tone_dataset(root: Path, *, takes: int = 5, seconds: float = 2.0, seed:
     return Dataset.open(root)
 
 
-def train_tiny_run(root: Path, *, epochs: int = 4, seed: int = 1) -> Path:
-    """A Mel-CNN run folder trained on :func:`make_tone_dataset` (a few seconds on one core)."""
+def train_tiny_run(root: Path, *, epochs: int = 4, seed: int = 1, takes: int = 5, seconds: float = 2.0) -> Path:
+    """A Mel-CNN run folder trained on :func:`make_tone_dataset` (``miccheck train melcnn``'s path; with so
+    few windows the linear baseline is what it ships, same interface)."""
     from miccheck_models.melcnn.train import TrainConfig, train_melcnn
 
-    ds = make_tone_dataset(root / "tones")
+    ds = make_tone_dataset(root / "tones", takes=takes, seconds=seconds)
     run = root / "run"
     train_melcnn(ds.root, run, train_cfg=TrainConfig(epochs=epochs, num_workers=0, seed=seed, augment=False,
                                                      patience=None), progress=False)
     return run
 
 
-def clip_with_onsets(kinds, *, lead_s: float = 1.5, sound_s: float = 1.5, gap_s: float = 1.5, seed: int = 7):
+def clip_with_onsets(kinds, *, lead_s: float = 1.5, sound_s: float = 1.5, gap_s: float = 1.5,
+                     jitter_s: float = 0.0, seed: int = 7):
     """int16 (n,) of silence-ish noise with a ``sound_s`` stretch of each kind after ``lead_s`` and between
-    ``gap_s`` gaps; returns (pcm, [(onset sample, kind), ...])."""
+    gaps of ``gap_s`` (each longer by a uniform random share of ``jitter_s``, so that onsets fall at every
+    phase of a listener's hop); returns (pcm, [(onset sample, kind), ...])."""
     rng = np.random.default_rng(seed)
-    parts, onsets, pos = [tone("blank", rng, int(lead_s * SR))], [], int(lead_s * SR)
+    lead = int((lead_s + rng.uniform(0, jitter_s)) * SR)
+    parts, onsets, pos = [tone("blank", rng, lead)], [], lead
     for kind in kinds:
         onsets.append((pos, kind))
+        gap = int((gap_s + rng.uniform(0, jitter_s)) * SR)
         parts.append(tone(kind, rng, int(sound_s * SR)))
-        parts.append(tone("blank", rng, int(gap_s * SR)))
-        pos += int(sound_s * SR) + int(gap_s * SR)
+        parts.append(tone("blank", rng, gap))
+        pos += int(sound_s * SR) + gap
     return np.concatenate(parts), onsets
 
 
@@ -94,3 +99,20 @@ def register_in_process(tmp: Path, monkeypatch) -> None:
     for p in reversed(env["PYTHONPATH"].split(os.pathsep)):
         if p and p not in sys.path:
             monkeypatch.syspath_prepend(p)
+
+
+def locate(clip: np.ndarray, captured: np.ndarray) -> int:
+    """Position in ``captured`` (int16 (n,)) where ``clip`` (int16 (m,)) starts: the peak of their
+    cross-correlation (FFT), for finding where a played WAV landed in the recorded stream."""
+    a = captured.astype(np.float64)
+    b = clip.astype(np.float64)
+    n = 1 << int(np.ceil(np.log2(len(a) + len(b))))
+    corr = np.fft.irfft(np.fft.rfft(a, n) * np.conj(np.fft.rfft(b, n)), n)[: len(a)]
+    return int(np.argmax(corr))
+
+
+def write_wav(path: Path, pcm: np.ndarray) -> Path:
+    import soundfile
+
+    soundfile.write(str(path), pcm, SR, subtype="PCM_16")
+    return path
