@@ -68,7 +68,7 @@ def load_classifier(run, *, name: str | None = None, **options):
 def listen(mic, classifier, *, hop_s: float = 0.25, seconds: float | None = None, dataset=None, status=None,
            labels: dict | None = None, started=None, poll_s: float = 0.01):
     """Listen to ``mic`` (an :class:`~recorders.audio.AudioSourceBase`) with ``classifier`` until ``seconds``
-    (None: until Ctrl-C or, with a terminal and ``dataset``, the session's stop keys).
+    (None: until Ctrl-C, or ``q`` with a terminal; with ``dataset`` the session's keys: s or q stop and save).
 
     With ``dataset`` the stream is recorded as one episode through a
     :class:`~recorders.session.RecordingSession` (audio only; ``prediction`` events). ``status``: a
@@ -84,15 +84,20 @@ def listen(mic, classifier, *, hop_s: float = 0.25, seconds: float | None = None
     hook = ListeningHook(listener, status=status)
     mic.taps.append(hook.feed)
     if dataset is None:
+        from .terminal import KeyReader
+
         mic.start()
         try:
             if started is not None:
                 started()
             end = None if seconds is None else time.monotonic_ns() + int(seconds * NS)
-            while end is None or time.monotonic_ns() < end:
-                mic.read_blocks()  # the tap feeds the hook; the timed blocks are not kept
-                hook.step()
-                time.sleep(poll_s)
+            with KeyReader() as keys:  # q / Esc stop when stdin is a terminal
+                while end is None or time.monotonic_ns() < end:
+                    mic.read_blocks()  # the tap feeds the hook; the timed blocks are not kept
+                    hook.step()
+                    if any(k in ("q", "esc") for k in keys.poll()):
+                        break
+                    time.sleep(poll_s)
         except KeyboardInterrupt:
             pass
         finally:

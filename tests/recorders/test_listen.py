@@ -178,3 +178,40 @@ def test_no_classifier_entry_point_for_a_folder_is_a_clear_error(tmp_path):
         load_classifier(tmp_path / "notarun")
     with pytest.raises(MicCheckError, match="no miccheck.classifiers entry point 'nope'"):
         load_classifier(tmp_path / "notarun", name="nope")
+
+
+def test_listen_cli_errors_exit_2(tmp_path):
+    import subprocess
+    import sys
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "miccheck_data.cli", "listen", *args], capture_output=True,
+                              text=True, timeout=120)
+
+    r = run(str(tmp_path / "missing"), "--seconds", "1")
+    assert r.returncode == 2 and "miccheck: error:" in r.stderr and "missing" in r.stderr, r.stderr
+    r = run(str(tmp_path), "--hop", "-1")
+    assert r.returncode == 2 and "--hop" in r.stderr
+
+
+def test_listen_cli_finds_the_classifier_entry_point_and_names_a_missing_mic(tmp_path):
+    """Through the ``miccheck.classifiers`` entry point (registered for the subprocess when the installed
+    metadata predates it): an untrained Mel-CNN run loads, and an input that does not exist is exit 2."""
+    import subprocess
+    import sys
+
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("sounddevice")
+    from listen_helpers import classifier_entry_point_env
+    from miccheck_data.features import LogMelConfig
+    from miccheck_models.melcnn.config import MelCNNConfig
+    from miccheck_models.melcnn.model import MelCNN
+
+    torch.manual_seed(0)
+    run = MelCNN(MelCNNConfig(class_names=["a", "b"], features=LogMelConfig(n_fft=512, hop_length=256, n_mels=16)))
+    run.save_pretrained(tmp_path / "run")
+    r = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "listen", str(tmp_path / "run"), "--mic",
+                        "no-such-microphone-xyz", "--seconds", "1"], capture_output=True, text=True, timeout=120,
+                       env=classifier_entry_point_env(tmp_path))
+    assert r.returncode == 2, r.stderr
+    assert "miccheck: error: listen:" in r.stderr and "no-such-microphone-xyz" in r.stderr, r.stderr
