@@ -53,18 +53,23 @@ class ContactGate:
     ``update(level_db, duration_s)`` per block. The floor follows quiet blocks down at once and rises at
     most ``rise_db_per_s`` (so a long press does not become the floor within a second). Contact turns on
     when a block is ``on_db`` above the floor (and above ``min_dbfs``), and off once blocks have stayed
-    below ``floor + off_db`` for ``hold_s``.
+    below ``floor + off_db`` for ``hold_s``. Digital silence (exact zeros) is no contact and does not pull
+    the floor down (a real microphone always has some noise; an idle PulseAudio monitor has none).
     """
 
     def __init__(self, *, on_db: float = 12.0, off_db: float = 6.0, hold_s: float = 0.08,
                  rise_db_per_s: float = 3.0, min_dbfs: float = -70.0):
         self.on_db, self.off_db, self.hold_s = on_db, off_db, hold_s
         self.rise_db_per_s, self.min_dbfs = rise_db_per_s, min_dbfs
+        self.silence_db = -119.0
         self.floor_db: float | None = None
         self.contact = False
         self._quiet_s = 0.0
 
     def update(self, level_db: float, duration_s: float) -> bool:
+        if level_db <= self.silence_db:  # digital zeros (no signal at all, e.g. an idle null sink): no floor
+            self.contact, self._quiet_s = False, 0.0
+            return False
         if self.floor_db is None or level_db < self.floor_db:
             self.floor_db = level_db
         else:

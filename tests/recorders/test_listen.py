@@ -118,7 +118,12 @@ def test_contact_gate_adapts_and_holds():
     assert not any([g.update(-58.0, 0.01) for _ in range(5)][-1:])
     # A slowly rising hum: the floor follows (3 dB/s at most), it never becomes a contact.
     assert not any(g.update(-60.0 + 2.0 * t / 100, 0.01) for t in range(300))
-    assert not g.update(-100.0, 0.01)  # digital silence: the floor drops at once
+    assert not g.update(-100.0, 0.01)  # a much quieter input: the floor drops at once
+    assert g.floor_db == -100.0
+    floor = g.floor_db
+    assert not g.update(-120.0, 0.01) and g.floor_db == floor  # digital zeros: no signal, the floor stays
+    assert not g.update(-80.0, 0.01)  # 20 dB over the floor, but below min_dbfs (-70)
+    assert g.update(-60.0, 0.01)
     assert not ContactGate(min_dbfs=-70).update(-80.0, 0.01) and not ContactGate().contact
 
 
