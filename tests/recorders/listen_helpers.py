@@ -8,15 +8,12 @@ taps every 0.5 s) and ``blank`` (faint noise), all at 48 kHz like the microphone
 from __future__ import annotations
 
 import os
-import sys
-from importlib.metadata import entry_points
 from pathlib import Path
 
 import numpy as np
 
 SR = 48_000
 CLASSES = ("glass_cup", "wooden_table", "blank")
-ENTRY_POINT = "melcnn = miccheck_models.melcnn.live:load_classifier"
 
 
 def tone(kind: str, rng, n: int, *, noise: float = 30.0) -> np.ndarray:
@@ -75,30 +72,12 @@ def clip_with_onsets(kinds, *, lead_s: float = 1.5, sound_s: float = 1.5, gap_s:
 
 
 def classifier_entry_point_env(tmp: Path) -> dict:
-    """Environment for a ``miccheck`` subprocess that finds the ``melcnn`` classifier entry point.
-
-    Where the installed package metadata already has it (after the pyproject change is installed), the
-    environment is unchanged; otherwise a minimal ``.dist-info`` folder on PYTHONPATH registers it.
-    """
+    """Environment for a ``miccheck`` subprocess: this checkout first on PYTHONPATH. The ``melcnn``
+    classifier comes from the installed package's ``miccheck.classifiers`` entry point (pyproject.toml)."""
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
-    paths = [root]
-    if not any(e.name == "melcnn" for e in entry_points(group="miccheck.classifiers")):
-        info = tmp / "ep_site" / "miccheck_listen_test-0.dist-info"
-        info.mkdir(parents=True, exist_ok=True)
-        (info / "METADATA").write_text("Metadata-Version: 2.1\nName: miccheck-listen-test\nVersion: 0\n")
-        (info / "entry_points.txt").write_text(f"[miccheck.classifiers]\n{ENTRY_POINT}\n")
-        paths.insert(0, str(tmp / "ep_site"))
-    env["PYTHONPATH"] = os.pathsep.join(paths + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     return env
-
-
-def register_in_process(tmp: Path, monkeypatch) -> None:
-    """The same registration for this process (``sys.path``), undone by ``monkeypatch``."""
-    env = classifier_entry_point_env(tmp)
-    for p in reversed(env["PYTHONPATH"].split(os.pathsep)):
-        if p and p not in sys.path:
-            monkeypatch.syspath_prepend(p)
 
 
 def locate(clip: np.ndarray, captured: np.ndarray) -> int:
