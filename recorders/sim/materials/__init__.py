@@ -82,7 +82,8 @@ Signal model (all linear filtering is done with FFTs)
      ring after the pad lifts off.
    * Noise: servo gear whine (harmonics 1-3 of a mesh frequency proportional
      to joint speed) and holding-torque PWM hum (load dependent), broadband
-     gear/motor noise scaled by motor activity, mains hum, pink ambient room
+     gear/motor noise scaled by motor activity, mains hum (50 or 60 Hz, one
+     frequency per dataset, a random phase per take), pink ambient room
      noise and the capsule's white self noise.  The ambient path is partly
      occluded while the pad is pressed onto a surface.  Broadband noise is
      synthesised directly as STFT frames; tones are written into the STFT
@@ -95,6 +96,10 @@ Signal model (all linear filtering is done with FFTs)
      Steady low-level noise (room, held servo hum, a steady soft hiss) is
      pushed down; the attack lag chops the first few milliseconds of quiet
      transients and the gain modulation adds a little "musical" distortion.
+   * Capsule/codec high-pass (``recorders.sim.pin_mic.HighPass``: 2nd order,
+     30 Hz, -6 dB at the corner, 12 dB/octave below): a real capsule's vent
+     and the codec's DC blocker remove the sub-20 Hz body sway of soft
+     contacts (before it, 23% of skin's power lay below 20 Hz).
    * AGC: 10 ms block RMS follower (fast attack, ~0.8 s release) driving a
      compressive gain (ratio 2:1, -6..+12 dB) on top of a per-take random
      placement gain, followed by a one-block look-ahead peak limiter.  The

@@ -19,10 +19,16 @@ from .synth import synthesize_take
 from .tables import INTERACTIONS, MATERIALS
 
 
+def dataset_mains_hz(seed: int) -> float:
+    """The mains frequency of the simulated lab (50 or 60 Hz): one per dataset seed, from its own stream."""
+    return 50.0 if np.random.default_rng([seed, 0x6D61696E]).random() < 0.5 else 60.0
+
+
 def _take(args):
     seed, m, take, interaction, sample_rate, duration_s = args
     rng = np.random.default_rng([seed, m, take])
-    return synthesize_take(MATERIALS[m], interaction, rng, sample_rate=sample_rate, duration_s=duration_s)
+    return synthesize_take(MATERIALS[m], interaction, rng, sample_rate=sample_rate, duration_s=duration_s,
+                           mains_hz=dataset_mains_hz(seed))
 
 
 def write_materials_dataset(out: str | Path, *, seed: int = 0, takes_per_class: int = 40, duration_s: float = 4.0,

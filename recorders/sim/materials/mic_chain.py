@@ -1,7 +1,10 @@
-"""The pin microphone chain of a take: pad and air coupling, noise, noise suppression, AGC, int16.
+"""The pin microphone chain of a take: pad and air coupling, noise, noise suppression, high-pass, AGC, int16.
 
 Step 4 of the package docstring. Works on the whole take in the STFT domain; the int16 full-scale
-convention is the one both simulated mics share (``recorders.sim.pin_mic``).
+convention and the capsule/codec high-pass (2nd order, 30 Hz) are the ones both simulated mics share
+(``recorders.sim.pin_mic``). The mains hum starts at a random phase in every take (a take starts at
+no particular point of the mains cycle); its frequency (50 or 60 Hz) is one per dataset when the caller
+passes ``mains_hz`` (``write_materials_dataset`` does), since one lab has one mains grid.
 """
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..pin_mic import to_int16
+from ..pin_mic import HighPass, to_int16
 from .dsp import CR, HOP, NFFT, NOISE_SCALE, add_tones_stft, istft, loguniform, stft, unit_noise_stft
 from .plan import Plan
 
@@ -77,20 +80,21 @@ def noise_suppressor(X: np.ndarray, sr: int) -> np.ndarray:
 
 
 def mic_chain(y: np.ndarray | None, g_air: float, plan: Plan, rng: np.random.Generator,
-              P: dict[str, Any]) -> np.ndarray:
+              P: dict[str, Any], mains_hz: float | None = None) -> np.ndarray:
     """What the pin mic records of vibration ``y`` (float (n,), None for blank): int16 (n,).
 
     ``g_air`` is the object's airborne share. Draws from ``rng`` in a fixed order (pad, broadband
-    noise, tones, AGC placement) and records the drawn parameters in ``P``.
+    noise, tones, AGC placement) and records the drawn parameters in ``P``. ``mains_hz``: the
+    dataset's mains frequency; None draws 50 or 60 Hz for this take.
     """
     n, sr = plan.n, plan.sr
     fc0 = loguniform(rng, 1200.0, 2500.0)
     F0 = rng.uniform(1.0, 3.0)
     X = _pad_and_air(y, g_air, plan, fc0, F0)
     amb, mot = _add_broadband_noise(X, plan, rng)
-    tones = _add_tonal_noise(X, plan, rng)
+    tones = _add_tonal_noise(X, plan, rng, mains_hz)
     P.update(pad_fc0_hz=fc0, pad_F0_n=F0, **tones, ambient_level=amb, motor_level=mot)
-    x = istft(X * noise_suppressor(X, sr), n)
+    x = HighPass(sr).process(istft(X * noise_suppressor(X, sr), n))  # capsule vent + codec DC blocker
     gs, place, mean_gain_db = _agc(x, sr, rng)
     P.update(placement_gain=place, agc_mean_gain_db=mean_gain_db)
     return to_int16(x * gs)
@@ -150,9 +154,11 @@ def _add_broadband_noise(X: np.ndarray, plan: Plan, rng: np.random.Generator) ->
     return amb, mot
 
 
-def _add_tonal_noise(X: np.ndarray, plan: Plan, rng: np.random.Generator) -> dict[str, float]:
+def _add_tonal_noise(X: np.ndarray, plan: Plan, rng: np.random.Generator,
+                     mains_hz: float | None = None) -> dict[str, float]:
     """Write gear whine (harmonics 1-3 of a mesh frequency following joint speed), servo PWM hum and
-    mains hum (1st and 3rd harmonic) straight into the STFT ``X`` (phase-coherent); returns the draws."""
+    mains hum (1st and 3rd harmonic, random phase) straight into the STFT ``X`` (phase-coherent);
+    returns the draws."""
     sr, fr = plan.sr, plan.frames
     nf = X.shape[0]
     m = np.minimum(plan.motor, 1.5)
@@ -160,10 +166,12 @@ def _add_tonal_noise(X: np.ndarray, plan: Plan, rng: np.random.Generator) -> dic
     cr = sr / CR
     f_gear = rng.uniform(700.0, 1400.0)     # gear mesh at nominal joint speed
     f_pwm = rng.uniform(1800.0, 3200.0)     # servo PWM / holding-torque hum
-    mains = 50.0 if rng.random() < 0.5 else 60.0
+    mains_draw = 50.0 if rng.random() < 0.5 else 60.0  # drawn either way: the later draws keep their order
+    mains = float(mains_hz) if mains_hz is not None else mains_draw
     whine_lvl = loguniform(rng, 0.0003, 0.0012)
     pwm_lvl = loguniform(rng, 0.0002, 0.0006)
     hum_lvl = loguniform(rng, 0.0001, 0.0006)
+    mains_phase = rng.uniform(0.0, 2 * np.pi)  # where in the mains cycle the take starts
     fg = f_gear * (0.3 + 0.7 * m)           # mesh frequency follows joint speed
     ph = (2 * np.pi / cr) * np.concatenate([[0.0], np.cumsum(fg)[:-1]])[fr] + rng.uniform(0, 6.28)
     tf = np.arange(nf) * (HOP / sr)
@@ -173,10 +181,10 @@ def _add_tonal_noise(X: np.ndarray, plan: Plan, rng: np.random.Generator) -> dic
     freqs = np.stack([fg[fr], 2 * fg[fr], 3 * fg[fr], f_pwm * ones, mains * ones, 3 * mains * ones])
     amps = np.stack([whine_lvl * m_fr, 0.5 * whine_lvl * m_fr, 0.3 * whine_lvl * m_fr, pwm_amp,
                      hum_lvl * ones, 0.5 * hum_lvl * ones])
-    phases = np.stack([ph, 2 * ph, 3 * ph, 2 * np.pi * f_pwm * tf, 2 * np.pi * mains * tf,
-                       6 * np.pi * mains * tf])
+    phases = np.stack([ph, 2 * ph, 3 * ph, 2 * np.pi * f_pwm * tf, 2 * np.pi * mains * tf + mains_phase,
+                       6 * np.pi * mains * tf + 3 * mains_phase])
     add_tones_stft(X, freqs, amps, phases, sr)
-    return dict(gear_hz=f_gear, pwm_hz=f_pwm, mains_hz=mains, whine_level=whine_lvl)
+    return dict(gear_hz=f_gear, pwm_hz=f_pwm, mains_hz=mains, mains_phase=mains_phase, whine_level=whine_lvl)
 
 
 def _agc(x: np.ndarray, sr: int, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:

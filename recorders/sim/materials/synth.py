@@ -53,11 +53,13 @@ def _as_json(x: Any) -> Any:
 
 
 def synthesize_take(material: str, interaction: str, rng: np.random.Generator, *,
-                    sample_rate: int = SAMPLE_RATE, duration_s: float = 4.0) -> SynthTake:
+                    sample_rate: int = SAMPLE_RATE, duration_s: float = 4.0,
+                    mains_hz: float | None = None) -> SynthTake:
     """Synthesise one take of ``interaction`` on ``material``.
 
     Deterministic given the state of ``rng`` (which it advances).  For
     ``blank`` the robot performs the interaction's motion in the air.
+    ``mains_hz``: the mains frequency of the lab (one per dataset); None draws it per take.
     """
     if material not in MATERIALS:
         raise ValueError(f"unknown material {material!r}; expected one of {MATERIALS}")
@@ -82,7 +84,7 @@ def synthesize_take(material: str, interaction: str, rng: np.random.Generator, *
     else:
         y, g_air = contact_sound(material, plan, rng, P)
         intervals = [(int(a), int(b)) for a, b in plan.intervals]
-    pcm = mic_chain(y, g_air, plan, rng, P)
+    pcm = mic_chain(y, g_air, plan, rng, P, mains_hz)
     return SynthTake(pcm=pcm.reshape(-1, 1), sample_rate=sample_rate,
                      contact_intervals=intervals, params=_as_json(P),
                      material=material, interaction=interaction)
