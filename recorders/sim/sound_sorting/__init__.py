@@ -12,12 +12,15 @@ One idea per module:
 
 * ``world``: joints, limits, geometry, ``forward_kinematics``, ``inverse_kinematics``, bins and surfaces
 * ``render``: the camera (pinhole projection + cv2 drawing) and the episode's ``SceneRenderer``
-* ``acoustics``: the pin mic in the gripper (noise floor, servo noise, contact sounds) and the screw,
-  a point bouncing inside the cap whose wall impacts become metallic clicks
+* ``acoustics``: the pin mic in the gripper (noise floor, servo and gear noise that follows the motion,
+  gripper creaks, cap contacts) and the screw, a point bouncing inside the cap whose wall impacts
+  become metallic clicks, from loud to near the noise floor
+* ``room``: ``RoomSounds``: knocks, clanks and bursts of the room at random times
 * ``env``: ``SoundSortingSim``: reset / step / observation / outcome / success
-* ``expert``: ``ScriptedExpert``, ``scripted_demo``, ``make_expert_policy``: the demonstrator
+* ``expert``: ``ScriptedExpert``, ``scripted_demo``: the demonstrator (and a listening expert)
 * ``demos``: ``write_demonstrations``: expert episodes into a MicCheck dataset
-* ``evaluate``: ``evaluate_policy``: closed-loop evaluation
+* ``rig``: ``SoundSortingRig``, ``run_sound_sorting``, ``ExpertSource``: the simulator behind the
+  recording session; closed-loop evaluation is a recorded rollout (``miccheck rollout``, ``eval act``)
 * ``..media``: ``save_video``, ``frame_strip``: looking at rollouts
 
 Frames and units
@@ -38,10 +41,10 @@ Joints (degrees, gripper in percent), in ``JOINT_NAMES`` order:
 * ``gripper``: jaw opening, 0 = closed, 100 = fully open (70 mm between the jaws).
 
 Randomness: ``SoundSortingSim(seed, ...)`` splits ``seed`` into independent
-streams (scene, pixel noise, microphone noise, screw). Nothing the camera sees
-draws from a stream the screw touches, so two sims with the same seed and the
-same actions render identical images whatever ``has_screw`` is, and their audio
-differs only by the rattle.
+streams (scene, pixel noise, microphone, screw, room). Nothing the camera sees
+and no sound but the rattle draws from a stream the screw touches, so two sims
+with the same seed and the same actions render identical images whatever
+``has_screw`` is, and their audio differs only near the screw's impacts.
 
 Only numpy and OpenCV are used here.
 """
@@ -50,14 +53,12 @@ from __future__ import annotations
 from ..media import frame_strip, save_video
 from .demos import write_demonstrations
 from .env import SoundSortingSim
-from .evaluate import evaluate_policy
 from .expert import (
     SHAKE_AMPLITUDE_DEG,
     SHAKE_CYCLES,
     SHAKE_HZ,
     SHAKE_RISE_M_S,
     ScriptedExpert,
-    make_expert_policy,
     scripted_demo,
 )
 from .world import (
@@ -97,6 +98,6 @@ __all__ = [
     "JOINT_NAMES", "JOINT_LIMITS", "HOME_POSE", "LABELS_BASE",
     "forward_kinematics", "inverse_kinematics",
     "SoundSortingSim", "ScriptedExpert", "scripted_demo",
-    "write_demonstrations", "evaluate_policy", "make_expert_policy",
+    "write_demonstrations",
     "save_video", "frame_strip",
 ]

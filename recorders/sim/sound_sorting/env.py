@@ -13,9 +13,13 @@ import numpy as np
 from ..pin_mic import SAMPLE_RATE, sample_time_ns, to_int16
 from .acoustics import GripperMic, Screw, coupling_to_mic
 from .render import Camera, SceneRenderer
+from .room import RoomSounds
 from .world import (
+    BIN_CENTRES,
+    BIN_SIZE,
     CAP_GRIP_OPENING,
     CAP_HEIGHT,
+    CAP_RADIUS,
     CAP_START_X,
     CAP_START_Y,
     GRASP_RADIUS,
@@ -85,11 +89,14 @@ class SoundSortingSim:
         # Exact rationals for the clocks: Fraction(float) is the float's exact value.
         self._step_ns = Fraction(10 ** 9) / Fraction(self.control_rate_hz)
         self._samples_per_step = Fraction(self.audio_rate) / Fraction(self.control_rate_hz)
-        scene, pixels, mic, screw = seed_sequence(seed).spawn(4)
+        # Five independent streams; only the screw's depends on the condition (it is drawn only with a
+        # screw), so the camera, the mic's own sounds and the room are the same in both conditions.
+        scene, pixels, mic, screw, room = seed_sequence(seed).spawn(5)
         self._scene_rng = np.random.default_rng(scene)
         self._pixel_rng = np.random.default_rng(pixels)
         self._mic_rng = np.random.default_rng(mic)
         self._screw_rng = np.random.default_rng(screw)
+        self._room_rng = np.random.default_rng(room)
         self.camera = Camera(self.image_size)
         self._clock_ns = int(start_time_ns) - 10 ** 9  # first reset moves it to start_time_ns
         self._episode_started = False
@@ -115,7 +122,9 @@ class SoundSortingSim:
         self._grip_offset = np.zeros(3)
         # Audio: the mic stream is the same in both conditions; the screw has its own stream.
         self.mic = GripperMic(self._mic_rng, self.audio_rate)
+        self.room = RoomSounds(self._room_rng, self.audio_rate)
         self.screw = Screw(self._screw_rng) if self.has_screw else None
+        self._pressed = False  # a held cap pushed onto the table (its thud sounds once per contact)
         # The clock runs on across episodes: 1 s after the last step of the previous one.
         self._clock_ns = (self.time_at_step(self.k) if self._episode_started else self._clock_ns) + 10 ** 9
         self.t0_ns = self._clock_ns
@@ -196,7 +205,13 @@ class SoundSortingSim:
         dt = self.dt
         if self.cap_state == "grasped":
             self.cap = tool + self._grip_offset
+            pressed = self.cap[2] < -0.001
+            if pressed and not self._pressed:
+                sounds.append(("press", dt, float(max(self.cap_prev[2] - self.cap[2], 0.0) / dt)))
+            self._pressed = pressed
             self.cap[2] = max(self.cap[2], 0.0)  # the table stops a cap pushed into it
+            if self.cap_prev[2] <= 0.0 < self.cap[2]:
+                sounds.append(("lift", dt, 1.0))  # the rim leaves the table
         elif self.cap_state == "falling":
             self.cap_vel[2] -= GRAVITY * dt
             self.cap = self.cap + self.cap_vel * dt
@@ -208,11 +223,21 @@ class SoundSortingSim:
                 self.cap_state = "resting"
                 self.landed_in = bin_at(self.cap[0], self.cap[1]) or ("table" if floor == 0.0 else "floor")
                 self._emit(t_end, "cap_landed", where=self.landed_in, speed_m_s=round(speed, 4))
-                sounds.append(("land", dt, speed))
+                sounds.append(("land_wall" if self._near_bin_wall() else "land", dt, speed))
+
+    def _near_bin_wall(self) -> bool:
+        """The landed cap's rim reaches a wall of the bin it is in."""
+        name = bin_at(self.cap[0], self.cap[1])
+        if name is None:
+            return False
+        bx, by = BIN_CENTRES[name]
+        gap = min(BIN_SIZE[0] / 2 - abs(self.cap[0] - bx), BIN_SIZE[1] / 2 - abs(self.cap[1] - by))
+        return gap < CAP_RADIUS
 
     def _listen(self, tool: np.ndarray, t_start: int,
                 sounds: list[tuple[str, float, float]]) -> tuple[np.ndarray, int]:
-        """The step's microphone samples: the screw's clicks, the step's contact sounds, servo noise.
+        """The step's microphone samples: the screw's clicks, the step's contact sounds, room sounds,
+        servo noise (``acoustics`` and ``room`` docstrings).
 
         Returns int16 (n, 1) and the index of its first sample in the episode's stream.
         """
@@ -228,10 +253,14 @@ class SoundSortingSim:
                 self._emit(t_start + int(t_imp * 1e9), "rattle_impact", speed_m_s=round(v, 4),
                            amplitude=round(amp, 4), path="contact" if coupling == 1.0 else "air")
         for kind, t_s, strength in sounds:
-            mic.add(max(int(t_s * self.audio_rate) - 1, 0), mic.contact_sound(kind, strength))
-        speed = np.abs(self.q - self.q_prev) / dt
+            for delay, signal in mic.contact_sound(kind, strength):
+                mic.add(max(int(t_s * self.audio_rate) - 1, 0) + delay, signal)
         start, stop = self.samples_before_step(self.k - 1), self.samples_before_step(self.k)
-        pcm = mic.block(stop - start, speed, self.cap_state == "grasped")
+        for t, signal in self.room.due(start, stop):
+            mic.add(t - start, signal)
+        velocity = (self.q - self.q_prev) / dt
+        grasped = self.cap_state == "grasped"
+        pcm = mic.block(stop - start, velocity, grasped, float(np.linalg.norm(cap_acc)) if grasped else 0.0)
         return to_int16(pcm)[:, None], start
 
     def _emit(self, time_ns: int, kind: str, **data: Any) -> None:

@@ -1,5 +1,5 @@
-"""The sound-sorting demonstrator: ``ScriptedExpert`` (an action source), ``scripted_demo`` and
-``make_expert_policy`` (the expert as a policy for ``evaluate_policy``).
+"""The sound-sorting demonstrator: ``ScriptedExpert`` and ``scripted_demo`` (the expert as an action
+source of the recording session is ``rig.ExpertSource``).
 
 The expert plans minimum-jerk joint trajectories through inverse kinematics: approach, grasp, lift,
 shake, listen, carry to a bin, release, retract. Every random choice is drawn when it is built, so
@@ -43,10 +43,23 @@ class ScriptedExpert:
     decision : None, "left", "right" or "audio"
         None: the expert knows the condition (screw -> left). "left"/"right":
         always that bin (a policy that ignores the sound). "audio": decide from
-        what the microphone heard during the shake (high-band energy above
-        ``audio_threshold``, calibrated at 48 kHz: with screw the score runs
-        ~1.5e-5 to 1.2e-4, without ~2e-6 to 7e-6): an expert that listens
-        instead of knowing.
+        what the microphone heard during the shake and the pause after it (mean
+        power of the first difference, a crude high-pass, above
+        ``audio_threshold``): an expert that listens instead of knowing.
+
+    The listening expert is not perfect, by design: servo and gear noise, jaw
+    creaks and room sounds raise the score without a screw, and light screws in
+    lined caps click near the noise floor. Measured (48 kHz, 50 Hz control, the
+    expert's variation ``rng([seed, i, 1])``): over scenes (500, 0..39) of both
+    conditions the score runs 1.4e-5 to 3.1e-4 with a screw and 3.9e-6 to 2.9e-5
+    without (ROC AUC 0.96); the default threshold 1.8e-5 is the best one there
+    (accuracy 0.90: 36/40 with, 36/40 without). On scenes (1000, 0..39), never
+    used to set it: scores 7.8e-6 to 2.5e-4 with, 3.6e-6 to 2.6e-5 without, ROC
+    AUC 0.92, accuracy 0.825 (32/40 with, 34/40 without). Scene by scene the
+    screw only adds sound (score with > without in 40/40 pairs, median ratio
+    4.2), so what the expert misses is the spread between episodes. Before these
+    sounds (the old simulator) it was AUC 1.0 and accuracy 1.0 on the same
+    scenes, the smallest score with a screw 2.7x the largest without.
 
     Call it with an observation dict, once per control step; it returns the
     joint targets (6,) float32. ``pop_events()`` gives the phase events
@@ -55,7 +68,7 @@ class ScriptedExpert:
     """
 
     def __init__(self, sim: SoundSortingSim, rng=None, *, decision: str | None = None,
-                 audio_threshold: float = 1e-5):
+                 audio_threshold: float = 1.8e-5):
         if decision not in (None, "left", "right", "audio"):
             raise ValueError(f"decision must be None, 'left', 'right' or 'audio', got {decision!r}")
         rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -220,23 +233,3 @@ def scripted_demo(sim: SoundSortingSim, rng=None, *, decision: str | None = None
         "shake": (expert.shake_start, expert.shake_end), "outcome": sim.outcome(), "success": sim.success(),
         "expert": expert,
     }
-
-
-def make_expert_policy(decision: str | None = None, seed: int = 0):
-    """A (policy_fn, reset_fn) pair for ``evaluate_policy`` driven by ``ScriptedExpert``.
-
-    Privileged (it reads the cap's position, and the condition when
-    ``decision`` is None): an upper bound and a sanity check, not a baseline
-    for learned policies. ``decision="right"`` ignores the sound (succeeds on
-    no_screw only); ``decision="audio"`` listens to ``audio_block``.
-    """
-    state: dict[str, ScriptedExpert] = {}
-
-    def reset_fn(info: dict) -> None:
-        state["expert"] = ScriptedExpert(info["sim"], np.random.default_rng([seed, *info["seed"], 1]),
-                                         decision=decision)
-
-    def policy_fn(obs: dict) -> np.ndarray:
-        return state["expert"](obs)
-
-    return policy_fn, reset_fn
