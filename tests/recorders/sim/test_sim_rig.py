@@ -1,5 +1,5 @@
 """The simulated sound-sorting rig driven by RecordingSession: demonstrations as `write_demonstrations`
-writes them, closed-loop rollouts as `evaluate_policy` runs them, faster than real time."""
+writes them, closed-loop rollouts that are the simulator's own episodes, faster than real time."""
 from __future__ import annotations
 
 import subprocess
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from miccheck_data import Dataset
-from recorders.sim.sound_sorting import ScriptedExpert, evaluate_policy, write_demonstrations
+from recorders.sim.sound_sorting import ScriptedExpert, SoundSortingSim, write_demonstrations
 from miccheck_data.validate import validate_episode
 from recorders.sim.sound_sorting.rig import SoundSortingRig, record_demonstrations, rollout_plans, run_sound_sorting
 from recorders.sources import HoldPosition
@@ -53,7 +53,7 @@ def test_policy_frames_opens_rig_demonstrations(tmp_path):
 
 
 class ListeningExpert:
-    """make_expert_policy(decision="audio", seed=s) as an action source: the rollout sees what the old harness saw."""
+    """A listening expert as an action source that asks for a 0.5 s window, as a policy would."""
 
     def __init__(self, rig, seed):
         self.rig, self.seed, self.audio_lengths = rig, seed, []
@@ -68,25 +68,32 @@ class ListeningExpert:
         return self.expert({"state": obs.state, "audio_block": obs.audio("pin_mic", 0.02)})
 
 
-def test_rollout_reproduces_evaluate_policy(tmp_path):
-    from recorders.sim.sound_sorting import make_expert_policy
-
-    policy_fn, reset_fn = make_expert_policy(decision="audio", seed=4)
-    old = evaluate_policy(policy_fn, reset_fn=reset_fn, episodes_per_condition=1, seed=7)
+def test_rollout_reproduces_the_simulator_step_by_step(tmp_path):
+    """A recorded rollout is the simulator's own episode: the same steps, impacts and outcome as the
+    same listening expert driven on SoundSortingSim directly, one action per control step."""
     rig = SoundSortingRig(seed=7)
     source = ListeningExpert(rig, seed=4)
     ds = Dataset.create(tmp_path / "ro")
     with rig.session(ds, source, status=False) as s:
         results = s.record(rollout_plans(episodes_per_condition=1, seed=7), reset_seconds=0)
     assert [r.labels["condition"] for r in results] == ["has_screw", "no_screw"]
-    for r, d in zip(results, old["details"]):
+    for r in results:
+        sim = SoundSortingSim((7, 0), r.labels["condition"] == "has_screw")
+        obs = sim.reset()
+        expert = ScriptedExpert(sim, np.random.default_rng([4, 7, 0, 1]), decision="audio")
+        audio = []
+        while not sim.done() and sim.k < 750:
+            obs = sim.step(expert(obs), render=False)
+            audio.append(obs["audio"])
         assert r.end_reason == "outcome" and r.saved
-        assert r.success == d["success"] and r.labels["outcome"] == (d["outcome"] or "none")
+        assert r.success == sim.success() and r.labels["outcome"] == (sim.outcome() or "none")
         ep = Dataset.open(ds.root).reader(r.episode_id)
         [outcome] = ep.events("sim_outcome")
-        assert outcome.data["steps"] == d["steps"] == len(ep.robot)  # one action per control step
-        assert outcome.data["impacts"] == d["impacts"]
-        assert ep.attrs["success"] == d["success"]
+        assert outcome.data["steps"] == sim.k == len(ep.robot)  # one action per control step
+        assert outcome.data["impacts"] == sim.n_impacts
+        assert ep.attrs["success"] == sim.success()
+        audio = np.concatenate(audio)
+        np.testing.assert_array_equal(ep.audio().read()[:len(audio)], audio)
     assert set(source.audio_lengths) == {24000}  # zero-padded to the window from the first step
 
 

@@ -12,7 +12,9 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+from miccheck_data import Dataset
 from recorders.sim import sound_sorting as ss
+from recorders.sim.sound_sorting.rig import ExpertSource, SoundSortingRig, rollout_plans, run_sound_sorting
 
 
 def _demo(seed, has_screw, *, decision=None, render=True, expert_seed=1):
@@ -100,22 +102,28 @@ def test_successive_resets_draw_new_scenes_on_a_monotonic_clock():
 
 # ------------------------------------------- vision blind, audio informative
 def test_conditions_render_identically_but_sound_different():
-    # The same seed and the same actions (both go left): every frame is identical
-    # pixel for pixel, the audio is not.
+    # The same seed and the same actions (both go left): every frame and state is identical pixel for
+    # pixel, and so is every sound but the rattle (servo noise, creaks, cap contacts, room sounds).
     sim_s, with_screw = _demo(11, True, decision="left")
     sim_n, without = _demo(11, False, decision="left")
     np.testing.assert_array_equal(with_screw["actions"], without["actions"])
+    np.testing.assert_array_equal(with_screw["states"], without["states"])
     np.testing.assert_array_equal(with_screw["images"], without["images"])
     assert not np.array_equal(with_screw["audio"], without["audio"])
-    # Before the grasp the screw lies still in the still cap: the audio is bit-identical.
-    grasp_ns = next(e["time_ns"] for e in without["events"] if e["kind"] == "grasp")
-    n_before = (grasp_ns - int(with_screw["times_ns"][0])) * 48000 // 10 ** 9 - 960
-    np.testing.assert_array_equal(with_screw["audio"][:n_before], without["audio"][:n_before])
-    # During the shake the rattle dominates the high band.
+    # The audio differs only from a screw impact to 0.15 s after it (the click and the high-pass's tail).
+    t0 = int(with_screw["times_ns"][0])
+    impacts = [(e["time_ns"] - t0) * 48000 // 10 ** 9 for e in with_screw["events"] if e["kind"] == "rattle_impact"]
+    near = np.zeros(len(without["audio"]), bool)
+    for i in impacts:
+        near[max(i - 2, 0):i + 7200] = True
+    differs = with_screw["audio"][:, 0] != without["audio"][:, 0]
+    assert differs.any() and not differs[~near].any()
+    assert near.mean() < 0.5  # most of the episode is far from any impact
+    # Without a screw the episode is not silent: the shake makes servo and gear noise.
     s0, s1 = with_screw["shake"]
     a, b = sim_s.samples_before_step(s0), sim_s.samples_before_step(s1)
-    ratio = _high_band_power(with_screw["audio"][a:b]) / _high_band_power(without["audio"][a:b])
-    assert ratio > 5, ratio
+    assert _high_band_power(without["audio"][a:b]) > 2 * _high_band_power(without["audio"][:sim_s.samples_before_step(5)])
+    assert _high_band_power(with_screw["audio"][a:b]) > _high_band_power(without["audio"][a:b])
     kinds = [e["kind"] for e in with_screw["events"]]
     assert kinds.count("rattle_impact") >= 4 and "rattle_impact" not in [e["kind"] for e in without["events"]]
 
@@ -153,55 +161,103 @@ def test_audio_sample_accounting_is_exact_over_a_long_episode():
 
 
 # -------------------------------------------------------- closed-loop policies
-def test_expert_succeeds_in_both_conditions():
-    policy, reset = ss.make_expert_policy()
-    res = ss.evaluate_policy(policy, reset_fn=reset, episodes_per_condition=10)
-    assert res["success_rate"]["has_screw"] >= 0.95, res["outcomes"]
-    assert res["success_rate"]["no_screw"] >= 0.95, res["outcomes"]
-    assert res["episodes"] == {"has_screw": 10, "no_screw": 10}
+def _rollouts(tmp_path, source, *, scenes, seed=1000, **kwargs):
+    """Recorded closed-loop rollouts on the simulated rig (what ``run_sound_sorting`` records); ``source``
+    is an action source or a function of the rig returning one (``ExpertSource`` needs the rig)."""
+    rig = SoundSortingRig(seed=seed)
+    src = source(rig) if callable(source) and not hasattr(source, "next_action") else source
+    ds = Dataset.create(tmp_path / "ro")
+    with rig.session(ds, src, status=False) as s:
+        results = s.record(rollout_plans(episodes_per_condition=scenes, seed=seed, **kwargs), reset_seconds=0)
+    outcomes = {r.episode_id: next(e for e in ds.reader(r.episode_id).events("sim_outcome")).data for r in results}
+    return results, outcomes
+
+
+def _rate(results, condition):
+    rs = [r for r in results if r.labels["condition"] == condition]
+    return sum(bool(r.success) for r in rs) / len(rs)
+
+
+def test_expert_succeeds_in_both_conditions(tmp_path):
+    results, outcomes = _rollouts(tmp_path, lambda rig: ExpertSource(rig), scenes=2)
+    assert _rate(results, "has_screw") >= 0.95 and _rate(results, "no_screw") >= 0.95, [r.labels for r in results]
     # ~8-12 s episodes: the cap lands in the bin after 6-10 s of the demonstration.
-    assert all(250 <= s <= 600 for s in res["steps"]["has_screw"] + res["steps"]["no_screw"])
+    assert all(250 <= o["steps"] <= 600 for o in outcomes.values())
 
 
-def test_always_right_policy_succeeds_only_without_screw():
-    policy, reset = ss.make_expert_policy(decision="right")
-    res = ss.evaluate_policy(policy, reset_fn=reset, episodes_per_condition=3)
-    assert res["success_rate"] == {"has_screw": 0.0, "no_screw": 1.0}
-    assert res["outcomes"]["has_screw"] == ["right"] * 3
-    impacts = {c: [d["impacts"] for d in res["details"] if d["condition"] == c] for c in ("has_screw", "no_screw")}
-    assert min(impacts["has_screw"]) > 0 and impacts["no_screw"] == [0, 0, 0]  # the rattle, per episode
+def test_always_right_policy_succeeds_only_without_screw(tmp_path):
+    results, outcomes = _rollouts(tmp_path, lambda rig: ExpertSource(rig, decision="right"), scenes=1)
+    assert (_rate(results, "has_screw"), _rate(results, "no_screw")) == (0.0, 1.0)
+    assert [r.labels["outcome"] for r in results] == ["right"] * 2
+    impacts = {c: [outcomes[r.episode_id]["impacts"] for r in results if r.labels["condition"] == c]
+               for c in ("has_screw", "no_screw")}
+    assert min(impacts["has_screw"]) > 0 and impacts["no_screw"] == [0]  # the rattle, per episode
 
 
-def test_listening_expert_sorts_from_audio_alone():
-    policy, reset = ss.make_expert_policy(decision="audio")
-    res = ss.evaluate_policy(policy, reset_fn=reset, episodes_per_condition=4)
-    assert res["success_rate"] == {"has_screw": 1.0, "no_screw": 1.0}
+def _listening_scores(seed: int, scenes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The listening expert's score and decision on scenes (seed, 0..scenes-1) of both conditions, run
+    up to its decision (nothing rendered): (scores with screw, without, chose left with, without)."""
+    out = {True: ([], []), False: ([], [])}
+    for i in range(scenes):
+        for cond in (True, False):
+            sim = ss.SoundSortingSim((seed, i), cond)
+            obs = sim.reset()
+            expert = ss.ScriptedExpert(sim, np.random.default_rng([seed, i, 1]), decision="audio")
+            while expert.chosen is None:
+                obs = sim.step(expert(obs), render=False)
+            out[cond][0].append(expert.audio_score)
+            out[cond][1].append(expert.chosen == "left")
+    return (np.array(out[True][0]), np.array(out[False][0]), np.array(out[True][1]), np.array(out[False][1]))
 
 
-def test_random_policy_fails():
-    rng = np.random.default_rng(0)
-    lo, hi = ss.JOINT_LIMITS[:, 0], ss.JOINT_LIMITS[:, 1]
-    res = ss.evaluate_policy(lambda obs: rng.uniform(lo, hi), episodes_per_condition=2, max_steps=300)
-    assert res["overall_success_rate"] == 0.0
+def test_listening_expert_hears_the_screw_but_not_always():
+    """The condition is audible, but servo noise, creaks, room sounds and quiet screws make it hard:
+    over 8 scenes per condition the listening decision is above chance and below 1.0 (over 40 scenes
+    it is 0.825, ``ScriptedExpert``'s docstring)."""
+    h, n, left_h, left_n = _listening_scores(1000, 8)
+    auc = float(np.mean(h[:, None] > n[None, :]))
+    accuracy = (left_h.sum() + (~left_n).sum()) / 16
+    assert 0.6 <= accuracy < 1.0, accuracy
+    assert auc >= 0.8, auc
+    assert np.all(h > n)  # scene by scene the screw only adds sound: the rest is the same
 
 
-def test_evaluate_policy_observations_hooks_and_helpers(tmp_path):
-    seen, frames, resets = [], [], []
+def test_listening_expert_decides_through_the_rig(tmp_path):
+    """In a recorded rollout the listening expert hears the samples the simulator made: its decision and
+    its episode are those of the same expert driven on SoundSortingSim directly."""
+    results, outcomes = _rollouts(tmp_path, lambda rig: ExpertSource(rig, decision="audio"), scenes=1, seed=7)
+    for r in results:
+        sim = ss.SoundSortingSim((7, 0), r.labels["condition"] == "has_screw")
+        obs = sim.reset()
+        expert = ss.ScriptedExpert(sim, np.random.default_rng([7, 0, 1]), decision="audio")
+        while not sim.done() and sim.k < 750:
+            obs = sim.step(expert(obs), render=False)
+        assert r.labels["outcome"] == (sim.outcome() or "none")
+        assert outcomes[r.episode_id]["steps"] == sim.k and outcomes[r.episode_id]["impacts"] == sim.n_impacts
 
-    def policy(obs):
-        seen.append((obs["audio_history"].shape, obs["audio_history"].dtype, obs["image"].shape,
-                     obs["audio_block"].dtype, int(obs["time_ns"])))
-        return obs["state"]
 
-    res = ss.evaluate_policy(policy, episodes_per_condition=1, max_steps=20, record_frames=True,
-                             reset_fn=resets.append, on_frame=lambda img, info: frames.append(info))
-    assert [r["condition"] for r in resets] == ["has_screw", "no_screw"]
-    assert len(seen) == 40 and len(frames) == 40
-    assert all(s[0] == (24000, 1) and s[1] == np.int16 and s[2] == (96, 128, 3) and s[3] == np.int16 for s in seen)
-    assert len(res["frames"]["has_screw"]) == 21
-    strip = ss.frame_strip(res["frames"]["has_screw"], tmp_path / "strip.png", n=4)
+class RandomJoints:
+    """An action source that sends random joint targets (a policy that knows nothing)."""
+
+    def __init__(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def next_action(self, observation):
+        return self.rng.uniform(ss.JOINT_LIMITS[:, 0], ss.JOINT_LIMITS[:, 1])
+
+
+def test_random_policy_fails(tmp_path):
+    ds = Dataset.create(tmp_path / "ro")
+    results = run_sound_sorting(ds, RandomJoints(0), episodes_per_condition=1, seed=1000, max_seconds=6.0)
+    assert [r.success for r in results] == [False, False]
+
+
+def test_frame_strip_and_video(tmp_path):
+    _, demo = _demo(4, False, decision="right")
+    frames = list(demo["images"][::20])
+    strip = ss.frame_strip(frames, tmp_path / "strip.png", n=4)
     assert strip.shape[0] == 192 and (tmp_path / "strip.png").stat().st_size > 0
-    ss.save_video(res["frames"]["has_screw"], tmp_path / "roll.mp4")
+    ss.save_video(frames, tmp_path / "roll.mp4")
     assert (tmp_path / "roll.mp4").stat().st_size > 0
 
 
