@@ -2,8 +2,8 @@
 
 Trained policies are re-measured on the sound-sorting simulator, so its states, audio, images and events
 must stay bit-identical; the material synthesis feeds the Mel-CNN benchmark and is held to the same
-standard. The digests below were recorded from the code before the simulators moved from
-``miccheck_data/sim/`` to ``recorders/sim/``. They depend on floating point results of numpy and on
+standard. The digests below were recorded when the sound-sorting world got its condition-independent
+sounds and range of screws, and both mic chains their high-pass (issue 15). They depend on floating point results of numpy and on
 OpenCV's drawing and JPEG encoder, so they hold for the library versions named in ``RECORDED_WITH``;
 with other versions the test is skipped (re-record the digests from a known-good commit then, never from the code under test).
 """
@@ -23,21 +23,20 @@ from recorders.sim.sound_sorting import (
     SoundSortingSim,
     forward_kinematics,
     inverse_kinematics,
-    make_expert_policy,
-    evaluate_policy,
     write_demonstrations,
 )
+from recorders.sim.sound_sorting.rig import ExpertSource, SoundSortingRig, rollout_plans
 
 RECORDED_WITH = {"numpy": "2.4", "cv2": "5.1"}
 
 GOLDEN = {
-    "sim_has_screw": "de4385e2f7031fd799c3018101eb4b04bd7385985e9caeb7c0b45b3516a787aa",
-    "sim_no_screw": "f944331f244850d1206c0e7990696b005e70b037db644b578d4a675ced3351ee",
+    "sim_has_screw": "7774b4799a8c5576fbaa572d2940780265ed399cdf0e42d102e9844c4c756efe",
+    "sim_no_screw": "a33fa5bbc7f0118d153949f76efa90e8f557dcf3bd2f87c3c09cb46b91334b36",
     "kinematics": "b74401135d7349925761097f2694cd8d231a9d8f3d64da7f57cd54a3623ffe89",
-    "demonstrations": "b5dd2b678596f4b5f42afef6511b07716aadb058017f91ce9d395268bd989633",
-    "evaluate_policy": "edd7e6ffd2ab36c39acdb4d80cfdfcbd32acd96f1bdcfb07fe9b1c2968137885",
-    "materials": "6a83bf33f58130991e63a251134386b07c10ddd9a5d40f167f97d14a4edeaae1",
-    "materials_dataset": "3a19a1a45f70a7f1f6c7b99257af5b0930ffb866ccde4c996987dde25811754e",
+    "demonstrations": "2e7373516a974143dcf4e7900a3083904b1d776b37ed8c69a8937a0b518c2042",
+    "rollout": "3aa37a44f5431a65c5c86a600e87bc7713d8ed6ff9a812111bd1dcae877cefaf",
+    "materials": "74e044e2f1809cd78dbc0ce81d6ddd100db9c40867dfdf4629d145984f4edb19",
+    "materials_dataset": "307b34fc6ae7053e92ee128a11a0e9492ff22d5dfb807746d4b0ec19b4a874e8",
 }
 
 
@@ -137,15 +136,26 @@ def _demonstrations_digest(root) -> str:
     return d.hexdigest()
 
 
-def _evaluate_policy_digest() -> str:
-    policy_fn, reset_fn = make_expert_policy(decision="audio", seed=2)
-    res = evaluate_policy(policy_fn, reset_fn=reset_fn, episodes_per_condition=1, seed=77, record_frames=True)
+def _rollout_digest(root) -> str:
+    """The listening expert's recorded rollouts, one scene per condition (rig, session, writer)."""
+    from miccheck_data import Dataset
+
+    rig = SoundSortingRig(seed=77)
+    ds = Dataset.create(root)
+    with rig.session(ds, ExpertSource(rig, decision="audio"), status=False) as s:
+        results = s.record(rollout_plans(episodes_per_condition=1, seed=77), reset_seconds=0)
     d = _Digest()
-    for cond, frames in sorted(res.pop("frames").items()):
-        d.value(cond)
-        for f in frames[::10]:
-            d.array(f)
-    d.value(res)
+    for r in results:
+        ep = ds.reader(r.episode_id)
+        d.value([r.labels, r.success, r.end_reason])
+        d.array(ep.audio("pin_mic").read())
+        cam = ep.camera("front")
+        d.array(cam.time_ns)
+        for i in range(0, len(cam), 10):
+            d.value(hashlib.sha256(cam.frame_bytes(i)).hexdigest())
+        d.array(ep.robot.state())
+        d.array(ep.robot.action())
+        d.value([[e.kind, e.data] for e in ep.events() if e.kind not in ("episode_start", "episode_end", "episode_summary")])
     return d.hexdigest()
 
 
@@ -180,8 +190,8 @@ def test_write_demonstrations_is_unchanged(tmp_path):
     assert _demonstrations_digest(tmp_path / "ds") == GOLDEN["demonstrations"]
 
 
-def test_evaluate_policy_with_the_expert_is_unchanged():
-    assert _evaluate_policy_digest() == GOLDEN["evaluate_policy"]
+def test_recorded_rollout_of_the_listening_expert_is_unchanged(tmp_path):
+    assert _rollout_digest(tmp_path / "ro") == GOLDEN["rollout"]
 
 
 def test_material_synthesis_is_unchanged():
