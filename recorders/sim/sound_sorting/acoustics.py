@@ -32,7 +32,8 @@ cap landing, bounce, wall   -45 .. -30          heard through the air after rele
                                                 smaller bounce, and a knock on the bin wall when it
                                                 lands near one
 room sounds                 -62 .. -25          ``room.RoomSounds``: knocks, clanks, bursts
-screw impacts               -50 .. -10          ``Screw``: the condition; loud to near the floor
+screw impacts               -41 .. -6           ``Screw``: the condition, loud to near the floor's
+                                                peaks (per-episode median click, 30 scenes)
 ==========================  ==================  =================================================
 """
 from __future__ import annotations
@@ -224,8 +225,9 @@ class Screw:
     an M4x16), and the cap's inside from bare hard plastic to a felt or foam liner (``damping``
     0.2-1, log-uniform). The click's amplitude goes with the impulse, ``m^0.7 v``, times the
     damping; its ring falls with size (``ring_hz`` about 3.3 kHz at 1 g, ``m^-1/3``); restitution
-    0.2-0.6. Held, a typical impact peaks between about -50 dBFS (a light screw in a lined cap:
-    near the noise floor, hidden by servo noise and creaks) and -10 dBFS (a heavy one in a bare cap).
+    0.2-0.6. Held, an episode's median click peaks between -41 dBFS (a light screw in a lined cap:
+    at the noise floor's peaks, hidden by servo noise and creaks) and -6 dBFS (a heavy one in a bare
+    cap); measured over scenes (500, 0..29), p10 / median / p90 -33 / -22 / -8 dBFS.
     """
 
     def __init__(self, rng: np.random.Generator):
