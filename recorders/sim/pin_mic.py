@@ -7,7 +7,7 @@ int16 full scale) and quantise once, rounding and clipping hard at full scale (`
 
 What the two do not share, on purpose, is the signal: the sound-sorting mic
 (``sound_sorting/acoustics.py``) is synthesised one control step at a time in the time domain (noise
-floor, servo tones, hold hum, transients; no suppressor) so that a closed loop can run on it; the
+floor, servo and gear noise, creaks, hold hum, contact and room transients; no suppressor) so that a closed loop can run on it; the
 materials chain (``materials/mic_chain.py``) processes a whole take in the STFT domain and adds the
 consumer device's noise suppressor and AGC. Their spectra, levels and random draws were tuned
 separately, and recorded datasets and measured policies depend on them bit for bit.
