@@ -4,8 +4,8 @@ Everything is synthesised in float full-scale units (1.0 = int16 full scale, see
 converted once per control step. Transients (clicks, thuds) are written into a "pending" buffer that
 reaches into the future, so a click that starts near the end of a step rings on into the next blocks
 without any seam. The mic's capsule/codec high-pass (``..pin_mic.HighPass``, 30 Hz) and its gain act
-on the sum. There is no mains hum: the pin mic is a battery-powered wireless one (the materials
-chain, which models its receiver on a mains-powered host, has one).
+on the sum. There is no mains hum here: the pin mic is battery powered and wireless (the materials
+chain does add one).
 
 What the mic hears, and at what level (peaks in dBFS before the per-episode mic gain of +-1.6 dB;
 "per episode" draws come from the mic stream, which the condition never touches):
