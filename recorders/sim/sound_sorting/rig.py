@@ -17,7 +17,7 @@ the SO-101 hardware rig or the stand-ins:
   episode runs as fast as the computer allows;
 * episode hooks (:class:`~recorders.sources.EpisodeHooks`): ``begin_episode`` builds
   the scene the plan's labels name (``condition``, ``scene``: seed ``(seed, scene)``,
-  as ``evaluate_policy`` and ``write_demonstrations`` do); ``episode_done`` ends the
+  as the old ``evaluate_policy`` harness did and ``write_demonstrations`` do); ``episode_done`` ends the
   episode once the cap rests in a bin or fell (``stop_on_outcome``); ``pop_events``
   passes on the simulator's events (grasp, release, cap_landed, rattle_impact);
   ``end_episode`` stores ``success`` and the labels ``outcome`` (left, right or
@@ -222,7 +222,7 @@ class ExpertSource:
 
 def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIONS, max_seconds: float = 15.0,
                   task: str | None = None) -> list[EpisodePlan]:
-    """Scene i of each condition (seed ``(seed, i)``), all of one condition first, as ``evaluate_policy``."""
+    """Scene i of each condition (seed ``(seed, i)``), all of one condition first, as the old ``evaluate_policy`` harness did."""
     plans = []
     for cond in conditions:
         if cond not in CONDITIONS:

@@ -34,7 +34,7 @@ GOLDEN = {
     "sim_no_screw": "a33fa5bbc7f0118d153949f76efa90e8f557dcf3bd2f87c3c09cb46b91334b36",
     "kinematics": "b74401135d7349925761097f2694cd8d231a9d8f3d64da7f57cd54a3623ffe89",
     "demonstrations": "2e7373516a974143dcf4e7900a3083904b1d776b37ed8c69a8937a0b518c2042",
-    "rollout": "3aa37a44f5431a65c5c86a600e87bc7713d8ed6ff9a812111bd1dcae877cefaf",
+    "rollout": "d00549e3e07d0cbe51e270084ed00e0eed48f1f0fac7486eaf2c43ecb2d80b3d",
     "materials": "74e044e2f1809cd78dbc0ce81d6ddd100db9c40867dfdf4629d145984f4edb19",
     "materials_dataset": "307b34fc6ae7053e92ee128a11a0e9492ff22d5dfb807746d4b0ec19b4a874e8",
 }

@@ -12,7 +12,9 @@ from recorders.sim.sound_sorting.rig import ExpertSource, SoundSortingRig, rollo
 SIZE = (24, 32)
 
 
-def record(tmp_path, name, *, swap, decision="audio", episodes=1, seed=11):
+def record(tmp_path, name, *, swap, decision="audio", episodes=1, seed=12):
+    # seed 12: a scene pair the listening expert (0.8-0.9 right on the harder acoustics) hears right under both
+    # conditions, so a swapped run must flip both decisions
     rig = SoundSortingRig(seed=seed, image_size=SIZE, swap_audio=swap)
     ds = Dataset.create(tmp_path / name)
     with rig.session(ds, ExpertSource(rig, decision=decision)) as s:
