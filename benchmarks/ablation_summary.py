@@ -35,7 +35,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.act_figures import add_ceiling  # noqa: E402
-from benchmarks.reproduce_act_preset import machine, variant_tag  # noqa: E402
+from benchmarks.reproduce_act_preset import machine, sim_version_tag, variant_tag  # noqa: E402
+from recorders.sim.sound_sorting import SIMULATOR_VERSION  # noqa: E402
 from miccheck_data.rollouts import wilson  # noqa: E402
 
 KIND = "act_summary"
@@ -50,7 +51,7 @@ def audio_setting(r: dict) -> tuple:
 
 
 def select(results: list[dict], *, preset: str, arm: str, audio_window=None, audio_tokens=None,
-           scene_seeds=None) -> list[dict]:
+           scene_seeds=None, simulator_version: int = SIMULATOR_VERSION) -> list[dict]:
     """The recorded-rollout result files of this preset, arm and audio setting (none given: the preset's
     own, i.e. no audio window study arm), one per demonstration seed (``ValueError`` when a seed has
     several: give ``scene_seeds``)."""
@@ -68,6 +69,8 @@ def select(results: list[dict], *, preset: str, arm: str, audio_window=None, aud
             continue
         if want_w is None and want_t is None and r["name"].startswith(f"act_{preset}_audio"):
             continue  # an audio window study arm: asked for by its window and tokens
+        if r.get("simulator_version", 1) != simulator_version:
+            continue  # measured on another simulator: never pooled with this one
         if scene_seeds is not None and list(r["scene_seeds"]) != list(scene_seeds):
             continue
         picked.append(r)
@@ -151,11 +154,12 @@ def main(argv=None) -> int:
         return 2
     seeds = sorted({s for r in picked for s in r["scene_seeds"]})
     arm_tag = "vision_only" if args.arm == "vision" else "audio"
-    name = (f"summary_act_{args.preset}{variant_tag(args.audio_window, args.audio_tokens)}_{arm_tag}"
+    name = (f"summary_act_{args.preset}{variant_tag(args.audio_window, args.audio_tokens)}"
+            f"{sim_version_tag(SIMULATOR_VERSION)}_{arm_tag}"
             f"_scenes{'-'.join(map(str, seeds))}")
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     summary = {
-        "kind": KIND, "name": name, "preset": args.preset, "arm": args.arm,
+        "kind": KIND, "name": name, "preset": args.preset, "arm": args.arm, "simulator_version": SIMULATOR_VERSION,
         "audio_window_s": audio_setting(picked[0])[0], "audio_tokens": audio_setting(picked[0])[1],
         "demo_seeds": [r["demo_seed"] for r in picked], "demo_seeds_enough": len(picked) >= MIN_DEMO_SEEDS,
         "scene_seeds": seeds, "sources": [r["_file"] for r in picked], "chance": 0.5,

@@ -47,6 +47,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.act_figures import pool_conditions, pool_scene_pairs, pool_swapped  # noqa: E402
+from recorders.sim.sound_sorting import SIMULATOR_VERSION  # noqa: E402
 
 MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
 
@@ -74,6 +75,11 @@ def variant_tag(audio_window: float | None, audio_tokens: int | None) -> str:
     return f"_audio{'' if audio_window is None else f'{audio_window:g}s'}{'' if audio_tokens is None else f'{audio_tokens}tok'}"
 
 
+def sim_version_tag(version: int) -> str:
+    """``""`` for the first (clean) simulator, whose results carry no version, else ``"_sim<version>"``."""
+    return "" if version == 1 else f"_sim{version}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="sound-sorting")
@@ -98,9 +104,10 @@ def main(argv=None) -> int:
     load_before = os.getloadavg()
     print(f"load average before: {load_before}", flush=True)
     log: list[dict] = []
-    data = args.work / f"demos{args.demo_seed}"
+    sim_tag = sim_version_tag(SIMULATOR_VERSION)
+    data = args.work / f"demos{args.demo_seed}{sim_tag}"
     arm = "vision" if args.no_audio else "vision+audio"
-    tag = f"{args.preset}{variant_tag(args.audio_window, args.audio_tokens)}_demos{args.demo_seed}" + (
+    tag = f"{args.preset}{variant_tag(args.audio_window, args.audio_tokens)}{sim_tag}_demos{args.demo_seed}" + (
         "_vision_only" if args.no_audio else "")
     run_dir = args.run or args.work / tag
     if args.run is None:
@@ -137,6 +144,7 @@ def main(argv=None) -> int:
         "n_action_steps": evals[0]["n_action_steps"], "commit": commit,
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
         "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        "simulator_version": SIMULATOR_VERSION,
         "chance": 0.5, "conditions": conditions, "train_config": train_cfg,
         "audio_window_s": trained.get("audio_window_s", args.audio_window),
         "audio_tokens": trained.get("n_audio_tokens", args.audio_tokens),

@@ -35,10 +35,12 @@ audio; near 0: from something else). Grasp misses and wrong bins (wrong decision
 def _closed_loop_rows(results: list[dict]) -> list[str]:
     rows = ["## ACT closed loop (simulated sound sorting)", "",
             "Success per condition pooled over the scene sets, 95% Wilson interval; chance 0.50 (a policy that "
-            "grasps every cap and picks a bin at random). Grasp misses are counted apart from wrong bins.", "",
-            "| result | evaluation | arm | preset | audio window | demo seed | scene seeds | has screw | no screw | "
+            "grasps every cap and picks a bin at random). Grasp misses are counted apart from wrong bins. Simulator 1 "
+            "is the clean world (the screw the only sound); 2 adds condition-independent sounds and a range of "
+            "screws (`recorders/sim/sound_sorting`, `SIMULATOR_VERSION`).", "",
+            "| result | evaluation | simulator | arm | preset | audio window | demo seed | scene seeds | has screw | no screw | "
             "grasp missed | wrong bin | same bin / pairs (ceiling) | follows audio (swapped) | command | commit | date | load avg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         cells = []
         for cond in ("has_screw", "no_screw"):
@@ -49,7 +51,7 @@ def _closed_loop_rows(results: list[dict]) -> list[str]:
         n = sum(c["episodes"] for c in r["conditions"].values())
         wrong = "-" if any("wrong_bin" not in c for c in r["conditions"].values()) else \
             f"{sum(c['wrong_bin'] for c in r['conditions'].values())}/{n}"
-        rows.append(f"| `{r['name']}` | {_evaluation(r)} | {r.get('arm', '?')} | {r['preset']} | {_window(r)} | "
+        rows.append(f"| `{r['name']}` | {_evaluation(r)} | {r.get('simulator_version', 1)} | {r.get('arm', '?')} | {r['preset']} | {_window(r)} | "
                     f"{r['demo_seed']} | {', '.join(map(str, r['scene_seeds']))} | {cells[0]} | {cells[1]} | "
                     f"{missed}/{n} | {wrong} | {_pairs(r.get('scene_pairs'))} | {_follows(r.get('swapped_audio'))} | "
                     f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")

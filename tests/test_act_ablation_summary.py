@@ -41,7 +41,7 @@ def result(tmp_path_factory):
 
 def test_result_file_holds_the_controls(result):
     r, _ = result
-    assert r["name"] == "act_sound-sorting_demos7_scenes5" and r["evaluation"].startswith("recorded rollouts")
+    assert r["name"] == "act_sound-sorting_sim2_demos7_scenes5" and r["evaluation"].startswith("recorded rollouts") and r["simulator_version"] == 2
     assert (r["audio_window_s"], r["audio_tokens"]) == (0.2, 1)
     c = r["conditions"]["has_screw"]
     assert (c["episodes"], c["successes"], c["grasp_missed"], c["wrong_bin"], c["dropped"]) == (1, 0, 1, 0, 0)
@@ -73,6 +73,9 @@ def test_summary_pools_demonstration_seeds_with_their_spread(result, tmp_path, m
     (folder / "old_harness").mkdir()
     (folder / "old_harness" / "old.json").write_text(json.dumps({**r, "evaluation": "", "demo_seed": 10}))
     (folder / f"{study['name']}.json").write_text(json.dumps(study))  # a study arm: not the preset's own
+    clean = {**json.loads(json.dumps(r)), "demo_seed": 11, "name": "act_sound-sorting_demos11_scenes5"}
+    clean.pop("simulator_version")  # measured on the clean simulator (1): never pooled with version 2
+    (folder / f"{clean['name']}.json").write_text(json.dumps(clean))
     assert ablation_summary.main(["--results", str(folder)]) == 0
     [path] = folder.glob("summary_*.json")
     s = json.loads(path.read_text())

@@ -94,7 +94,13 @@ from .world import (
     inverse_kinematics,
 )
 
+# Which acoustics a recorded result was measured on. 1: the clean world (the screw the only sound, up to
+# d3e6c69); 2: condition-independent sounds (servo, gear, creaks, cap contacts, room), a range of screws
+# and the 30 Hz mic high-pass. Result files carry it (benchmarks/reproduce_act_preset.py).
+SIMULATOR_VERSION = 2
+
 __all__ = [
+    "SIMULATOR_VERSION",
     "JOINT_NAMES", "JOINT_LIMITS", "HOME_POSE", "LABELS_BASE",
     "forward_kinematics", "inverse_kinematics",
     "SoundSortingSim", "ScriptedExpert", "scripted_demo",
