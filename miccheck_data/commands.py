@@ -34,6 +34,32 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_import_wav)
 
     _register_hub(sub)
+    _register_annotate(sub)
+
+
+# ---------------------------------------------------------------- automatic annotation (miccheck_data.annotate)
+def cmd_annotate_contacts(args) -> int:
+    from .annotate import annotate_contacts
+
+    if not Path(args.path).exists():
+        from .errors import MicCheckError
+
+        raise MicCheckError(args.path, None, "no such file or folder")
+    reports = annotate_contacts(args.path, mic=args.mic)
+    for r in reports:
+        print(f"{r['path']}: {r['contacts']} contacts (replaced {r['removed'] // 2} automatic ones)")
+    return 0
+
+
+def _register_annotate(sub) -> None:
+    p = sub.add_parser("annotate", help="add automatic annotations (events) to episodes, never touching samples")
+    asub = p.add_subparsers(dest="what", metavar="WHAT")
+    asub.required = True
+    c = asub.add_parser("contacts", help="detect contacts in the audio; write them as automatic "
+                                         "contact_on/contact_off events (replacing earlier automatic ones)")
+    c.add_argument("path", help="an episode file or a dataset folder")
+    c.add_argument("--mic", help="audio stream to listen to (default: the episode's only / first)")
+    c.set_defaults(func=cmd_annotate_contacts)
 
 
 # ---------------------------------------------------------------- Hugging Face Hub and LeRobot (miccheck_data.hub)

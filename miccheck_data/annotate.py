@@ -1,0 +1,65 @@
+"""``miccheck annotate contacts``: store detected contacts as automatic ``contact_on``/``contact_off``
+events in finished episodes.
+
+Each event's data marks it as automatic: ``{"source": "auto", "detector": "contacts", "version":
+DETECTOR_VERSION}`` (the ``contact_on`` rows also carry the detector's ``params``). Re-running removes
+the automatic contact events of earlier runs and writes the new ones; every other event (recorded
+``contact_on``/``contact_off`` included) is kept byte for byte. The audio, frames and joints are never
+written (``events_rewrite.replace_events``: a copy, then ``os.replace``). In a dataset, each episode's
+manifest entry (size, SHA-256) is refreshed right after its file is replaced; a run killed between
+the two leaves one entry stale, which the next run (or ``Dataset.refresh_entries``) puts right.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .contacts import DETECTOR_VERSION, ContactParams, detect_contacts
+from .events_rewrite import replace_events
+from .reader import EpisodeReader, Event
+
+__all__ = ["AUTO_SOURCE", "is_auto_contact", "annotate_episode", "annotate_contacts"]
+
+AUTO_SOURCE = "auto"
+CONTACT_KINDS = ("contact_on", "contact_off")
+
+
+def is_auto_contact(event: Event) -> bool:
+    """True for a contact event written by the detector (``data["source"] == "auto"``)."""
+    return event.kind in CONTACT_KINDS and event.data.get("source") == AUTO_SOURCE
+
+
+def annotate_episode(path: str | Path, *, mic: str | None = None,
+                     params: ContactParams = ContactParams()) -> dict:
+    """Detect contacts in episode ``path``'s microphone ``mic`` (default: its only / first) and replace its
+    automatic contact events. Returns ``{"path", "contacts", "removed"}``."""
+    with EpisodeReader(path) as ep:
+        audio = ep.audio(mic)
+        pcm = audio.read()
+        intervals = detect_contacts(pcm, audio.sample_rate, params)
+        stop_t = int(audio.time_of(audio.n_samples - 1)) + 1 if audio.n_samples else 0
+        times = [(int(audio.time_of(a)), int(audio.time_of(b)) if b < audio.n_samples else stop_t)
+                 for a, b in intervals]
+        mic_name = audio.name
+    mark = {"source": AUTO_SOURCE, "detector": "contacts", "version": DETECTOR_VERSION, "mic": mic_name}
+    add = []
+    for t_on, t_off in times:
+        add.append((t_on, "contact_on", {**mark, "params": params.to_json()}))
+        add.append((t_off, "contact_off", dict(mark)))
+    removed, _ = replace_events(path, keep=lambda e: not is_auto_contact(e), add=add)
+    return {"path": str(path), "contacts": len(times), "removed": removed}
+
+
+def annotate_contacts(target: str | Path, *, mic: str | None = None,
+                      params: ContactParams = ContactParams()) -> list[dict]:
+    """Annotate one episode file or every episode of a dataset folder (refreshing its manifest)."""
+    from .dataset import Dataset
+
+    target = Path(target)
+    if not Dataset.is_dataset(target):
+        return [annotate_episode(target, mic=mic, params=params)]
+    ds = Dataset.open(target)
+    out = []
+    for entry in ds.entries:
+        out.append(annotate_episode(ds.episode_path(entry), mic=mic, params=params))
+        ds.refresh_entries([entry["episode_id"]])
+    return out
