@@ -5,7 +5,10 @@ overlap). A window's label is the episode's label under ``label_key``
 (``object`` by default; ``interaction`` works too), except that windows
 without contact are the ``blank`` class: all windows of blank episodes, and,
 where an episode has ``contact_on``/``contact_off`` events, the windows that
-overlap no contact interval. ``clip=True`` treats each episode as one short
+overlap no contact interval. ``contact_source`` picks which contact events count:
+``"best"`` (default) the recorded ones (true or hand-made) where an episode has
+any, else the automatic ones of ``miccheck annotate contacts`` (data
+``source="auto"``); ``"recorded"`` or ``"auto"`` only those. ``clip=True`` treats each episode as one short
 clip (e.g. a spoken digit) cropped or padded to one window.
 
 Items are ``(waveform, label)``: int16 ``(channels, samples)`` at the view's
@@ -32,6 +35,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset as TorchDataset, Subset
 
+from ..annotate import is_auto_contact
 from ..errors import DatasetError
 from ..features import LogMel, LogMelConfig, mono_float
 from ..splits import SPLIT_METHODS, Split, split_windows  # noqa: F401 (Split is part of this view's API)
@@ -39,13 +43,18 @@ from ..windowing import WindowSpec
 from ._source import resolve_episodes
 
 BLANK = "blank"
+CONTACT_SOURCES = ("best", "recorded", "auto")
 
 
 class AudioWindows(TorchDataset):
     def __init__(self, source, *, window: WindowSpec = WindowSpec(1.0), label_key: str = "object",
                  sample_rate: int | None = None, mic: str | None = None, classes: list[str] | None = None,
                  where: dict | None = None, split: str | None = None, clip: bool = False,
-                 min_contact_s: float = 0.0, blank_label: str = BLANK, features: LogMelConfig | None = None):
+                 min_contact_s: float = 0.0, blank_label: str = BLANK, features: LogMelConfig | None = None,
+                 contact_source: str = "best"):
+        if contact_source not in CONTACT_SOURCES:
+            raise ValueError(f"contact_source must be one of {CONTACT_SOURCES}, not {contact_source!r}")
+        self.contact_source = contact_source
         self.window = window
         self.label_key = label_key
         self.clip = clip
@@ -102,10 +111,18 @@ class AudioWindows(TorchDataset):
         self.starts = np.array(starts, dtype=np.int64)
         self._label_names = names
 
-    @staticmethod
-    def _contact_intervals(ep, audio) -> np.ndarray | None:
-        """Contact intervals in sample indices from contact_on/contact_off events (None: no events)."""
+    def _contact_intervals(self, ep, audio) -> np.ndarray | None:
+        """Contact intervals in sample indices from contact_on/contact_off events of ``contact_source``
+        (None: no such events)."""
         evs = [e for e in ep.events() if e.kind in ("contact_on", "contact_off")]
+        auto = [e for e in evs if is_auto_contact(e)]
+        recorded = [e for e in evs if not is_auto_contact(e)]
+        if self.contact_source == "auto":
+            evs = auto
+        elif self.contact_source == "recorded":
+            evs = recorded
+        else:
+            evs = recorded or auto
         if not evs:
             return None
         out, on = [], None
