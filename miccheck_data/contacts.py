@@ -16,15 +16,23 @@ The signal path, in frames of ``frame_s`` (5 ms) every ``hop_s`` (2.5 ms):
    ``onset_rise_db`` over the minimum of the previous ``onset_lookback_s`` and lies at least
    ``onset_db`` above the floor. Motor noise (gear whine, broadband servo noise) rises over tens of
    milliseconds, so it does not make an onset. The onset time is refined back to the first frame
-   that is half-way (in dB) up the rise. Onsets closer than ``min_onset_gap_s`` merge.
+   that is half-way (in dB) up the rise.
 4. Sustained activity (presses, drags): hysteresis on ``slow``: on above ``floor + on_db``, off
    below ``floor + off_db``; gaps shorter than ``max_gap_s`` are bridged (a drag's speed reversal,
    a press's quiet hold), and an active run without an onset counts only if it lasts at least
    ``min_sustained_s`` and reaches ``sustained_db`` above the floor (a motor's approach sweep is
    short and soft next to a drag).
-5. Intervals: each onset opens a contact that lasts until the activity falls below ``off_db``
-   (at least ``min_contact_s``), or until the next onset; sustained runs without an onset are
-   contacts of their own.
+5. Intervals: each onset opens a contact that lasts until the activity ends (at least
+   ``min_contact_s``) or until the next onset that splits it: an onset inside ongoing sound starts a
+   new contact only if it stands ``split_db`` above the mean level of the ``split_before_s`` before
+   it (the next tap over a ring does; crackle in a press or a tap's lift-off "unstick" mostly do
+   not). Sustained runs without an onset are contacts of their own. Onsets closer than
+   ``min_onset_gap_s`` (0.15 s) are one.
+
+Known limits (``benchmarks/bench_contacts.py``): a contact that begins with an impact lasts as long
+as the object rings, not as long as the pad touches (interval IoU of taps and knocks is low), and
+the crackle of a press or the squeak of a drag still splits some long contacts into pieces (their
+union is right: the IoU counts it; their onset precision does not).
 
 ``DETECTOR_VERSION`` changes whenever the algorithm or the defaults change.
 """
@@ -52,8 +60,8 @@ class ContactParams:
     onset_rise_db: float = 10.0
     onset_lookback_s: float = 0.02
     onset_db: float = 14.0
-    min_onset_gap_s: float = 0.1
-    split_db: float = 12.0
+    min_onset_gap_s: float = 0.15
+    split_db: float = 9.0
     split_before_s: float = 0.1
     on_db: float = 12.0
     off_db: float = 6.0
@@ -213,4 +221,7 @@ def detect_contacts(pcm, sample_rate: int, params: ContactParams = ContactParams
         else:
             merged.append([s, e])
     n = x.size
-    return [(int(s * hop), int(min(n, e * hop + frame))) for s, e in merged if e > s]
+    out = [[int(s * hop), int(min(n, e * hop + frame))] for s, e in merged if e > s]
+    for cur, nxt in zip(out[:-1], out[1:]):
+        cur[1] = min(cur[1], nxt[0])   # the last frame's tail must not reach into the next contact
+    return [(a, b) for a, b in out if b > a]
