@@ -139,10 +139,11 @@ def melcnn_auto_vs_true(data: Path, work: Path, epochs: int, log: list[dict]) ->
             shutil.rmtree(run_dir)
         run([*MICCHECK, "train", "melcnn", "--dataset", str(ds), "--out", str(run_dir), "--epochs", str(epochs),
              "--seed", "0", "--workers", "0"], log)
-        ev = run_dir / "eval_on_true.json"
+        ev = run_dir / "eval_on_true"
         run([*MICCHECK, "eval", "melcnn", str(run_dir), "--dataset", str(true_ds), "--out", str(ev)], log)
-        out[name] = {"train_metrics": json.loads((run_dir / "metrics.json").read_text()).get("test"),
-                     "eval_on_true_labels": json.loads(ev.read_text())}
+        m = json.loads((ev / "metrics.json").read_text())
+        out[name] = {"eval_on_true_labels": {k: m[k] for k in ("accuracy", "balanced_accuracy", "n", "classes")
+                                             if k in m}}
     return out
 
 

@@ -73,6 +73,40 @@ def _melcnn_rows(results: list[dict]) -> list[str]:
     return rows + [""]
 
 
+def _contacts_section(results: list[dict]) -> str:
+    """Automatic contact annotation (``bench_contacts.py``) against the simulator's true contact events."""
+    results = [r for r in results if r.get("kind") == "contacts"]
+    if not results:
+        return ""
+    rows = ["## Automatic contact annotation (simulated materials)", "",
+            "`miccheck annotate contacts` against the material simulator's true contact events. Onsets matched "
+            "one-to-one within 20 ms (F1 pooled over takes), interval IoU (mean over takes); 95% bootstrap "
+            "intervals over takes. Targets: onset F1 >= 0.9 for taps and knocks, IoU >= 0.8 for presses and "
+            "drags. `tune`: the seeds the detector was tuned on; `report`: fresh seeds. Blank: takes of the "
+            "arm moving in the air with any automatic contact.", "",
+            "| result | seeds | interaction | onset P | onset R | onset F1 | IoU | blank with contact | "
+            "command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for part in ("tune", "report"):
+            seeds = ", ".join(map(str, r[f"{part}_seeds"]))
+            for inter, x in sorted(r[part].items()):
+                rows.append(f"| `contacts` | {part} {seeds} | {inter} | {x['onset_precision']:.3f} | "
+                            f"{x['onset_recall']:.3f} | {x['onset_f1']:.3f} [{x['onset_f1_ci95'][0]:.3f}, "
+                            f"{x['onset_f1_ci95'][1]:.3f}] | {x['iou']:.3f} [{x['iou_ci95'][0]:.3f}, "
+                            f"{x['iou_ci95'][1]:.3f}] | {x['blank_takes_with_contact']}/{x['blank_takes']} | "
+                            f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
+                            f"{r['load_average_before'][0]:.1f} |")
+        for name, m in sorted(r.get("melcnn", {}).items()):
+            if isinstance(m, dict) and "eval_on_true_labels" in m:
+                e = m["eval_on_true_labels"]
+                rows.append(f"| `contacts` Mel-CNN | seed {r['melcnn']['dataset_seed']}, {r['melcnn']['epochs']} "
+                            f"epochs | trained on {name.replace('_', ' ')} | accuracy on true-labelled test windows "
+                            f"{e.get('accuracy', float('nan')):.3f} | | | | | `{r['command']}` | {r['commit'][:7]} | "
+                            f"{r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r]
@@ -82,6 +116,7 @@ def render() -> str:
         text += "\n".join(_closed_loop_rows(closed_loop))
     if melcnn:
         text += ("\n" if closed_loop else "") + "\n".join(_melcnn_rows(melcnn))
+    text += _contacts_section(results)
     return text
 
 

@@ -12,6 +12,7 @@ the two leaves one entry stale, which the next run (or ``Dataset.refresh_entries
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from .contacts import DETECTOR_VERSION, ContactParams, detect_contacts
 from .events_rewrite import replace_events
@@ -49,17 +50,23 @@ def annotate_episode(path: str | Path, *, mic: str | None = None,
     return {"path": str(path), "contacts": len(times), "removed": removed}
 
 
-def annotate_contacts(target: str | Path, *, mic: str | None = None,
-                      params: ContactParams = ContactParams()) -> list[dict]:
-    """Annotate one episode file or every episode of a dataset folder (refreshing its manifest)."""
+def annotate_contacts(target: str | Path, *, mic: str | None = None, params: ContactParams = ContactParams(),
+                      on_episode: Callable[[dict], None] | None = None) -> list[dict]:
+    """Annotate one episode file or every episode of a dataset folder (refreshing its manifest entry
+    after each file); ``on_episode`` gets each episode's report as it is done."""
     from .dataset import Dataset
 
     target = Path(target)
-    if not Dataset.is_dataset(target):
-        return [annotate_episode(target, mic=mic, params=params)]
-    ds = Dataset.open(target)
+    if Dataset.is_dataset(target):
+        ds = Dataset.open(target)
+        jobs = [(ds.episode_path(e), e["episode_id"]) for e in ds.entries]
+    else:
+        ds, jobs = None, [(target, None)]
     out = []
-    for entry in ds.entries:
-        out.append(annotate_episode(ds.episode_path(entry), mic=mic, params=params))
-        ds.refresh_entries([entry["episode_id"]])
+    for path, episode_id in jobs:
+        out.append(annotate_episode(path, mic=mic, params=params))
+        if ds is not None:
+            ds.refresh_entries([episode_id])
+        if on_episode is not None:
+            on_episode(out[-1])
     return out

@@ -45,9 +45,10 @@ def cmd_annotate_contacts(args) -> int:
         from .errors import MicCheckError
 
         raise MicCheckError(args.path, None, "no such file or folder")
-    reports = annotate_contacts(args.path, mic=args.mic)
-    for r in reports:
-        print(f"{r['path']}: {r['contacts']} contacts (replaced {r['removed'] // 2} automatic ones)")
+    def say(r: dict) -> None:
+        print(f"{r['path']}: {r['contacts']} contacts (replaced {r['removed'] // 2} automatic ones)", flush=True)
+
+    annotate_contacts(args.path, mic=args.mic, on_episode=say)
     return 0
 
 
