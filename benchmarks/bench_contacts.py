@@ -184,16 +184,22 @@ def main(argv=None) -> int:
         "report": summarise([r for s in report_seeds for r in per_seed[s]]) if report_seeds else {},
         "annotate_seconds": annotate_s,
     }
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    args.results.mkdir(parents=True, exist_ok=True)
+    out = args.results / f"contacts_materials_seeds{'-'.join(map(str, args.seeds))}_takes{args.takes_per_class}.json"
+
+    def write() -> None:
+        result.update(commit=commit, date=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                      machine=machine(), load_average_before=list(load_before),
+                      load_average_after=list(os.getloadavg()), commands=log)
+        out.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+
+    write()  # the annotation scores stand even if the Mel-CNN part fails
     if args.melcnn_epochs and report_seeds:
         result["melcnn"] = {"dataset_seed": report_seeds[0], "epochs": args.melcnn_epochs,
                             **melcnn_auto_vs_true(args.work / f"materials_seed{report_seeds[0]}", args.work,
                                                   args.melcnn_epochs, log)}
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    result.update(commit=commit, date=datetime.now(timezone.utc).isoformat(timespec="seconds"), machine=machine(),
-                  load_average_before=list(load_before), load_average_after=list(os.getloadavg()), commands=log)
-    args.results.mkdir(parents=True, exist_ok=True)
-    out = args.results / f"contacts_materials_seeds{'-'.join(map(str, args.seeds))}_takes{args.takes_per_class}.json"
-    out.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+        write()
     for part in ("tune", "report"):
         for inter, r in result[part].items():
             print(f"{part:6s} {inter:10s} onset P {r['onset_precision']:.3f} R {r['onset_recall']:.3f} "
