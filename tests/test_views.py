@@ -293,3 +293,29 @@ def test_in_memory_frames_hold_the_view_and_shard_one_permutation(tmp_path):
     assert set(drawn.tolist()) <= allowed and len(drawn) == len(frames) // 4 * 4
     with pytest.raises(ValueError, match="weights"):
         next(frames.batches(4, weights=torch.ones(3)))
+
+
+def test_contact_source_recorded_auto_and_best(tmp_path):
+    from miccheck_data.events_rewrite import replace_events
+
+    labels = [{"object": "glass_cup"}, {"object": "glass_cup"}]
+    ds = _click_dataset(tmp_path / "d", n_episodes=2, seconds=2.0, labels=labels)
+    auto = {"source": "auto", "detector": "contacts", "version": "1"}
+    # episode 0: recorded contact 1.2-1.7 s and an automatic one 0.1-0.3 s; episode 1: only automatic, 0.6-0.7 s
+    p0, p1 = (ds.episode_path(e) for e in ds.entries)
+    replace_events(p0, keep=lambda e: True, add=[(T0 + 1_200_000_000, "contact_on", {}),
+                                                  (T0 + 1_700_000_000, "contact_off", {}),
+                                                  (T0 + 100_000_000, "contact_on", auto),
+                                                  (T0 + 300_000_000, "contact_off", auto)])
+    replace_events(p1, keep=lambda e: True, add=[(T0 + 600_000_000, "contact_on", auto),
+                                                  (T0 + 700_000_000, "contact_off", auto)])
+    ds.refresh_entries()
+
+    def names(source):
+        v = AudioWindows(ds, window=WindowSpec(0.5), contact_source=source)
+        return [v.classes[y] for y in v.labels]
+
+    b, g = "blank", "glass_cup"
+    assert names("best") == [b, b, g, g] + [b, g, b, b]       # recorded wins in episode 0; auto in episode 1
+    assert names("recorded") == [b, b, g, g] + [g] * 4        # episode 1 has no recorded contact events
+    assert names("auto") == [g, b, b, b] + [b, g, b, b]
