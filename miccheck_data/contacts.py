@@ -150,6 +150,72 @@ def _onsets(fast: np.ndarray, floor: np.ndarray, p: ContactParams, hop_s: float)
     return np.array(out, np.int64)
 
 
+def _activity(rel: np.ndarray, p: ContactParams, hop_s: float) -> np.ndarray:
+    """Hysteresis activity (frames, bool) with gaps up to ``max_gap_s`` bridged."""
+    active = _hysteresis(rel, p.on_db, p.off_db)
+    max_gap = int(round(p.max_gap_s / hop_s))
+    runs = _runs(active)
+    for (_, b0), (a1, _) in zip(runs[:-1], runs[1:]):
+        if a1 - b0 <= max_gap:
+            active[b0:a1] = True
+    return active
+
+
+def _splitting(onsets: np.ndarray, fast: np.ndarray, p: ContactParams, hop_s: float) -> np.ndarray:
+    """The onsets that stand ``split_db`` above the mean power of the ``split_before_s`` before them (or
+    lie at the very start): the next tap over a ring does; crackle in a press or a tap's lift-off
+    "unstick" mostly do not."""
+    before = max(1, int(round(p.split_before_s / hop_s)))
+    c = np.concatenate([[0.0], np.cumsum(10.0 ** (fast / 10.0))])
+    lo = np.maximum(onsets - before, 0)
+    level_before = 10.0 * np.log10((c[onsets] - c[lo]) / np.maximum(onsets - lo, 1) + 1e-12)
+    peak = fast[np.minimum(onsets + 2, fast.size - 1)]
+    return onsets[(onsets - lo < before) | (peak - level_before > p.split_db)]
+
+
+def _contacts(active: np.ndarray, rel: np.ndarray, onsets: np.ndarray, p: ContactParams,
+              hop_s: float) -> list[tuple[int, int]]:
+    """Contact frame ranges (unsorted, may overlap) from the activity runs and the splitting onsets."""
+    min_c = max(1, int(round(p.min_contact_s / hop_s)))
+    min_s = int(round(p.min_sustained_s / hop_s))
+    out: list[tuple[int, int]] = []
+    for a, b in _runs(active):
+        inside = onsets[(onsets >= a) & (onsets < b)].tolist()
+        if not inside:
+            if b - a >= min_s and np.median(rel[a:b]) > p.sustained_db:
+                out.append((a, b))   # sustained sound without a touch-down transient (a soft drag)
+            continue
+        # activity before the first onset (a press's slow touch-down) belongs to the first contact
+        if inside[0] - a > min_s and rel[a:inside[0]].max() > p.sustained_db:
+            inside[0] = a
+        for i, s in enumerate(inside):
+            e = inside[i + 1] if i + 1 < len(inside) else b
+            out.append((s, max(e, s + min_c)))
+    # onsets outside any active run (a soft tap that the slow energy smooths away)
+    for s in onsets[~active[onsets]].tolist():
+        e = s + min_c
+        while e < rel.size and rel[e] > p.off_db:
+            e += 1
+        out.append((s, e))
+    return out
+
+
+def _disjoint(intervals: list[tuple[int, int]], is_onset: np.ndarray) -> list[list[int]]:
+    """Sorted, non-overlapping frame ranges: an onset inside an earlier range ends it there (a new
+    touch-down); any other overlap merges."""
+    merged: list[list[int]] = []
+    for s, e in sorted(intervals):
+        if merged and s < merged[-1][1]:
+            if is_onset[s] and s > merged[-1][0]:
+                merged[-1][1] = s
+                merged.append([s, e])
+            else:
+                merged[-1][1] = max(merged[-1][1], e)
+        else:
+            merged.append([s, e])
+    return merged
+
+
 def detect_contacts(pcm, sample_rate: int, params: ContactParams = ContactParams()) -> list[tuple[int, int]]:
     """Contact intervals ``[(start, stop), ...)`` in samples of ``pcm`` (int16 or float, (samples,) or
     (samples, channels); channels are averaged), sorted and disjoint."""
@@ -165,63 +231,12 @@ def detect_contacts(pcm, sample_rate: int, params: ContactParams = ContactParams
     block = max(1, int(round(p.floor_block_s / hop_s)))
     floor = _noise_floor(slow, block, max(1, int(round(p.floor_window_s / p.floor_block_s))))
     rel = slow - floor
-    active = _hysteresis(rel, p.on_db, p.off_db)
-    # bridge short gaps
-    max_gap = int(round(p.max_gap_s / hop_s))
-    runs = _runs(active)
-    for (a0, b0), (a1, _) in zip(runs[:-1], runs[1:]):
-        if a1 - b0 <= max_gap:
-            active[b0:a1] = True
-    onsets = _onsets(fast, floor, p, hop_s)
-    n_frames = fast.size
-    min_c = max(1, int(round(p.min_contact_s / hop_s)))
-    min_s = int(round(p.min_sustained_s / hop_s))
-    intervals: list[tuple[int, int]] = []
-    onset_set = np.zeros(n_frames, bool)
-    onset_set[onsets] = True
-    # an onset inside ongoing sound starts a new contact only if it stands out of the level just before
-    # it (the next tap over a ring does; crackle in a press, a tap's lift-off "unstick" do not)
-    before = max(1, int(round(p.split_before_s / hop_s)))
-    c = np.concatenate([[0.0], np.cumsum(10.0 ** (fast / 10.0))])
-    lo = np.maximum(onsets - before, 0)
-    level_before = 10.0 * np.log10((c[onsets] - c[lo]) / np.maximum(onsets - lo, 1) + 1e-12)
-    strong = (onsets - lo < before) | (fast[np.minimum(onsets + 2, n_frames - 1)] - level_before > p.split_db)
-    onsets = onsets[strong]
-    onset_set[:] = False
-    onset_set[onsets] = True
-    for a, b in _runs(active):
-        inside = onsets[(onsets >= a) & (onsets < b)]
-        if inside.size == 0:
-            if b - a >= min_s and np.median(rel[a:b]) > p.sustained_db:
-                intervals.append((a, b))
-            continue
-        # activity before the first onset (a press's slow touch-down) belongs to the first contact
-        starts = inside.tolist()
-        if starts[0] - a > min_s and rel[a:starts[0]].max() > p.sustained_db:
-            starts[0] = a
-        for i, s in enumerate(starts):
-            e = starts[i + 1] if i + 1 < len(starts) else b
-            intervals.append((s, max(e, s + min_c)))
-    # onsets outside any active run (a soft tap the slow energy smooths away)
-    for s in onsets.tolist():
-        if not active[s]:
-            e = s + min_c
-            while e < n_frames and rel[e] > p.off_db:
-                e += 1
-            intervals.append((s, e))
-    intervals.sort()
-    merged: list[list[int]] = []
-    for s, e in intervals:
-        if merged and s < merged[-1][1]:
-            if onset_set[s] and s > merged[-1][0]:   # a new touch-down ends the contact before it
-                merged[-1][1] = s
-                merged.append([s, e])
-            else:
-                merged[-1][1] = max(merged[-1][1], e)
-        else:
-            merged.append([s, e])
-    n = x.size
-    out = [[int(s * hop), int(min(n, e * hop + frame))] for s, e in merged if e > s]
+    active = _activity(rel, p, hop_s)
+    onsets = _splitting(_onsets(fast, floor, p, hop_s), fast, p, hop_s)
+    is_onset = np.zeros(fast.size, bool)
+    is_onset[onsets] = True
+    merged = _disjoint(_contacts(active, rel, onsets, p, hop_s), is_onset)
+    out = [[int(s * hop), int(min(x.size, e * hop + frame))] for s, e in merged if e > s]
     for cur, nxt in zip(out[:-1], out[1:]):
         cur[1] = min(cur[1], nxt[0])   # the last frame's tail must not reach into the next contact
     return [(a, b) for a, b in out if b > a]
