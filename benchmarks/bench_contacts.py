@@ -19,7 +19,7 @@ it. The detector was tuned on seed 0 (``--tune-seeds``); the other seeds are the
 ``miccheck train melcnn`` with the same split and seed: once on windows labelled from the true events
 (a copy without the automatic ones) and once from the automatic events (a copy without the true
 ones), and scores both runs with ``miccheck eval melcnn`` on the true-labelled copy (same test
-episodes). Writes ``benchmarks/results/contacts_materials_seeds<...>_takes<K>.json``.
+episodes); it also counts the 1 s windows whose label the automatic events change. Writes ``benchmarks/results/contacts_materials_seeds<...>_takes<K>.json``.
 """
 from __future__ import annotations
 
@@ -142,9 +142,21 @@ def melcnn_auto_vs_true(data: Path, work: Path, epochs: int, log: list[dict]) ->
         ev = run_dir / "eval_on_true"
         run([*MICCHECK, "eval", "melcnn", str(run_dir), "--dataset", str(true_ds), "--out", str(ev)], log)
         m = json.loads((ev / "metrics.json").read_text())
-        out[name] = {"eval_on_true_labels": {k: m[k] for k in ("accuracy", "balanced_accuracy", "n", "classes")
-                                             if k in m}}
+        out[name] = {"shipped": m["shipped"], "eval_on_true_labels": {
+            k: {f: v[f] for f in ("accuracy", "accuracy_ci95", "balanced_accuracy", "correct", "n")}
+            for k, v in m["models"].items()}}
+    out["window_labels"] = window_agreement(true_ds, auto_ds)
     return out
+
+
+def window_agreement(true_ds: Path, auto_ds: Path) -> dict:
+    """How many 1 s ``AudioWindows`` labels (the Mel-CNN's windows) the automatic events change."""
+    from miccheck_data.views.audio_windows import AudioWindows
+
+    t, a = AudioWindows(true_ds), AudioWindows(auto_ds)
+    nt, na = [t.classes[y] for y in t.labels], [a.classes[y] for y in a.labels]
+    return {"windows": len(nt), "differ": sum(x != y for x, y in zip(nt, na)),
+            "blank_true": nt.count("blank"), "blank_auto": na.count("blank")}
 
 
 def main(argv=None) -> int:
@@ -154,6 +166,8 @@ def main(argv=None) -> int:
     ap.add_argument("--takes-per-class", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--melcnn-epochs", type=int, default=0, help="0: skip the Mel-CNN comparison")
+    ap.add_argument("--reuse-data", action="store_true",
+                    help="keep sets synthesised by an earlier run in --work (same seeds and sizes); annotate again")
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_contacts")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -163,10 +177,11 @@ def main(argv=None) -> int:
     per_seed, annotate_s = {}, {}
     for s in args.seeds:
         data = args.work / f"materials_seed{s}"
-        if data.exists():
-            shutil.rmtree(data)
-        run([*MICCHECK, "synth", "materials", str(data), "--seed", str(s), "--takes-per-class",
-             str(args.takes_per_class), "--seconds", str(args.seconds)], log)
+        if not (args.reuse_data and (data / "manifest.json").exists()):
+            if data.exists():
+                shutil.rmtree(data)
+            run([*MICCHECK, "synth", "materials", str(data), "--seed", str(s), "--takes-per-class",
+                 str(args.takes_per_class), "--seconds", str(args.seconds)], log)
         t0 = time.perf_counter()
         run([*MICCHECK, "annotate", "contacts", str(data)], log)
         annotate_s[str(s)] = round(time.perf_counter() - t0, 1)

@@ -97,13 +97,18 @@ def _contacts_section(results: list[dict]) -> str:
                             f"{x['iou_ci95'][1]:.3f}] | {x['blank_takes_with_contact']}/{x['blank_takes']} | "
                             f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
                             f"{r['load_average_before'][0]:.1f} |")
-        for name, m in sorted(r.get("melcnn", {}).items()):
-            if isinstance(m, dict) and "eval_on_true_labels" in m:
-                e = m["eval_on_true_labels"]
-                rows.append(f"| `contacts` Mel-CNN | seed {r['melcnn']['dataset_seed']}, {r['melcnn']['epochs']} "
-                            f"epochs | trained on {name.replace('_', ' ')} | accuracy on true-labelled test windows "
-                            f"{e.get('accuracy', float('nan')):.3f} | | | | | `{r['command']}` | {r['commit'][:7]} | "
-                            f"{r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+        mel = r.get("melcnn", {})
+        for name in ("true_events", "auto_events"):
+            if name in mel:
+                e = mel[name]["eval_on_true_labels"]
+                figs = ", ".join(f"{k} {v['accuracy']:.3f} [{v['accuracy_ci95'][0]:.3f}, {v['accuracy_ci95'][1]:.3f}]"
+                                 for k, v in sorted(e.items()))
+                w = mel.get("window_labels", {})
+                rows.append(f"| `contacts` Mel-CNN | seed {mel['dataset_seed']}, {mel['epochs']} epochs | trained on "
+                            f"{name.replace('_', ' ')} | test accuracy on true labels: {figs} (shipped "
+                            f"{mel[name]['shipped']}) | {w.get('differ', '?')}/{w.get('windows', '?')} window "
+                            f"labels differ | | | | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
+                            f"{r['load_average_before'][0]:.1f} |")
     return "\n" + "\n".join(rows + [""])
 
 
