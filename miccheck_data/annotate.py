@@ -5,8 +5,9 @@ Each event's data marks it as automatic: ``{"source": "auto", "detector": "conta
 DETECTOR_VERSION}`` (the ``contact_on`` rows also carry the detector's ``params``). Re-running removes
 the automatic contact events of earlier runs and writes the new ones; every other event (recorded
 ``contact_on``/``contact_off`` included) is kept byte for byte. The audio, frames and joints are never
-written (``events_rewrite.replace_events``: a copy, then ``os.replace``). In a dataset, each episode's
-manifest entry (size, SHA-256) is refreshed right after its file is replaced; a run killed between
+written (``events_rewrite.replace_events``: a copy, then ``os.replace``). In a dataset (a dataset
+folder, or one file of its ``episodes/``), each episode's manifest entry (size, SHA-256) is refreshed
+right after its file is replaced; a run killed between
 the two leaves one entry stale, which the next run (or ``Dataset.refresh_entries``) puts right.
 """
 from __future__ import annotations
@@ -61,12 +62,23 @@ def annotate_contacts(target: str | Path, *, mic: str | None = None, params: Con
         ds = Dataset.open(target)
         jobs = [(ds.episode_path(e), e["episode_id"]) for e in ds.entries]
     else:
-        ds, jobs = None, [(target, None)]
+        ds, jobs = _owning_dataset(target), [(target, None)]
+        if ds is not None:   # an episode file of a dataset: its manifest entry is refreshed too
+            jobs = [(target, e["episode_id"]) for e in ds.entries
+                    if ds.episode_path(e).resolve() == target.resolve()] or [(target, None)]
     out = []
     for path, episode_id in jobs:
         out.append(annotate_episode(path, mic=mic, params=params))
-        if ds is not None:
+        if ds is not None and episode_id is not None:
             ds.refresh_entries([episode_id])
         if on_episode is not None:
             on_episode(out[-1])
     return out
+
+
+def _owning_dataset(path: Path):
+    """The dataset whose ``episodes/`` folder holds ``path``, or None."""
+    from .dataset import Dataset
+
+    root = path.resolve().parent.parent
+    return Dataset.open(root) if path.resolve().parent.name == "episodes" and Dataset.is_dataset(root) else None

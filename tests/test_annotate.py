@@ -110,5 +110,5 @@ def test_killed_rewrite_leaves_the_original(synth, tmp_path):
     assert path.with_name(path.name + TMP_SUFFIX).exists()     # the stale copy; the next run overwrites it
     _cli("annotate", "contacts", str(path))
     assert not path.with_name(path.name + TMP_SUFFIX).exists()
-    assert _cli("validate", str(path)).returncode == 0
+    assert _cli("validate", str(synth)).returncode == 0   # one file of a dataset: its manifest entry follows
     assert _cli("annotate", "contacts", str(tmp_path / "nope"), check=False).returncode == 2
