@@ -24,10 +24,10 @@ The signal path, in frames of ``frame_s`` (5 ms) every ``hop_s`` (2.5 ms):
    short and soft next to a drag).
 5. Intervals: each onset opens a contact that lasts until the activity ends (at least
    ``min_contact_s``) or until the next onset that splits it: an onset inside ongoing sound starts a
-   new contact only if it stands ``split_db`` above the mean level of the ``split_before_s`` before
+   new contact only if its peak (within 20 ms) stands ``split_db`` above the mean level of the ``split_before_s`` before
    it (the next tap over a ring does; crackle in a press or a tap's lift-off "unstick" mostly do
    not). Sustained runs without an onset are contacts of their own. Onsets closer than
-   ``min_onset_gap_s`` (0.15 s) are one.
+   ``min_onset_gap_s`` (0.2 s: a tap's lift-off comes 40-160 ms after it) are one.
 
 Known limits (``benchmarks/bench_contacts.py``): a contact that begins with an impact lasts as long
 as the object rings, not as long as the pad touches (interval IoU of taps and knocks is low), and
@@ -45,7 +45,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 __all__ = ["DETECTOR_VERSION", "ContactParams", "detect_contacts", "frame_energy_db"]
 
-DETECTOR_VERSION = "1"
+DETECTOR_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -60,8 +60,8 @@ class ContactParams:
     onset_rise_db: float = 10.0
     onset_lookback_s: float = 0.02
     onset_db: float = 14.0
-    min_onset_gap_s: float = 0.15
-    split_db: float = 9.0
+    min_onset_gap_s: float = 0.2
+    split_db: float = 12.0
     split_before_s: float = 0.1
     on_db: float = 12.0
     off_db: float = 6.0
@@ -162,14 +162,16 @@ def _activity(rel: np.ndarray, p: ContactParams, hop_s: float) -> np.ndarray:
 
 
 def _splitting(onsets: np.ndarray, fast: np.ndarray, p: ContactParams, hop_s: float) -> np.ndarray:
-    """The onsets that stand ``split_db`` above the mean power of the ``split_before_s`` before them (or
+    """The onsets whose peak (within ``onset_lookback_s``) stands ``split_db`` above the mean power of the ``split_before_s`` before them (or
     lie at the very start): the next tap over a ring does; crackle in a press or a tap's lift-off
     "unstick" mostly do not."""
     before = max(1, int(round(p.split_before_s / hop_s)))
     c = np.concatenate([[0.0], np.cumsum(10.0 ** (fast / 10.0))])
     lo = np.maximum(onsets - before, 0)
     level_before = 10.0 * np.log10((c[onsets] - c[lo]) / np.maximum(onsets - lo, 1) + 1e-12)
-    peak = fast[np.minimum(onsets + 2, fast.size - 1)]
+    reach = max(1, int(round(p.onset_lookback_s / hop_s)))   # the impact's peak follows within ~20 ms
+    windows = np.minimum(onsets[:, None] + np.arange(reach)[None, :], fast.size - 1)
+    peak = fast[windows].max(axis=1) if onsets.size else np.zeros(0)
     return onsets[(onsets - lo < before) | (peak - level_before > p.split_db)]
 
 
