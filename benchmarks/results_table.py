@@ -137,6 +137,68 @@ def _melcnn_rows(results: list[dict]) -> list[str]:
     return rows + [""]
 
 
+def _contacts_section(results: list[dict]) -> str:
+    """Automatic contact annotation (``bench_contacts.py``) against the simulator's true contact events."""
+    results = [r for r in results if r.get("kind") == "contacts"]
+    if not results:
+        return ""
+    rows = ["## Automatic contact annotation (simulated materials)", "",
+            "`miccheck annotate contacts` against the material simulator's true contact events. Onsets matched "
+            "one-to-one within 20 ms (F1 pooled over takes), interval IoU (mean over takes); 95% bootstrap "
+            "intervals over takes. Targets: onset F1 >= 0.9 for taps and knocks, IoU >= 0.8 for presses and "
+            "drags. `tune`: the seeds the detector was tuned on; `report`: fresh seeds. Blank: takes of the "
+            "arm moving in the air with any automatic contact.", "",
+            "| result | seeds | interaction | onset P | onset R | onset F1 | IoU | blank with contact | "
+            "command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for part in ("tune", "report"):
+            seeds = ", ".join(map(str, r[f"{part}_seeds"]))
+            for inter, x in sorted(r[part].items()):
+                rows.append(f"| `contacts` | {part} {seeds} | {inter} | {x['onset_precision']:.3f} | "
+                            f"{x['onset_recall']:.3f} | {x['onset_f1']:.3f} [{x['onset_f1_ci95'][0]:.3f}, "
+                            f"{x['onset_f1_ci95'][1]:.3f}] | {x['iou']:.3f} [{x['iou_ci95'][0]:.3f}, "
+                            f"{x['iou_ci95'][1]:.3f}] | {x['blank_takes_with_contact']}/{x['blank_takes']} | "
+                            f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
+                            f"{r['load_average_before'][0]:.1f} |")
+        mel = r.get("melcnn", {})
+        for name in ("true_events", "auto_events"):
+            if name in mel:
+                e = mel[name]["eval_on_true_labels"]
+                figs = ", ".join(f"{k} {v['accuracy']:.3f} [{v['accuracy_ci95'][0]:.3f}, {v['accuracy_ci95'][1]:.3f}]"
+                                 for k, v in sorted(e.items()))
+                w = mel.get("window_labels", {})
+                rows.append(f"| `contacts` Mel-CNN | seed {mel['dataset_seed']}, {mel['epochs']} epochs | trained on "
+                            f"{name.replace('_', ' ')} | test accuracy on true labels: {figs} (shipped "
+                            f"{mel[name]['shipped']}) | {w.get('differ', '?')}/{w.get('windows', '?')} window "
+                            f"labels differ | | | | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
+                            f"{r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
+def _listen_section(results: list[dict]) -> str:
+    """Live listening latency (``bench_listen_latency.py``): a sound's onset to its first right label."""
+    results = [r for r in results if r.get("kind") == "listen_latency"]
+    if not results:
+        return ""
+    rows = ["## Live listening latency (`miccheck listen`, real PortAudio path)", "",
+            "WAVs with known onsets played into the PulseAudio null sink and heard through PortAudio; latency is the "
+            "host time the first prediction with the right label was ready minus the onset's host time (the onset "
+            "found in the captured stream by cross-correlation). Median with a bootstrap 95% interval; target: "
+            "the window length + 50 ms.", "",
+            "| result | hop | window | onsets (missed) | median latency | central 95% range | target | command | "
+            "commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lat = r["latency_ms"]
+        lo, hi = lat["median_ci95_bootstrap"]
+        rows.append(f"| `{r['name']}` | {r['hop_s']:g} s | {r['window_s']:g} s | {r['onsets_total']} ({r['missed']}) | "
+                    f"{lat['median']:.0f} ms [{lo:.0f}, {hi:.0f}] | {lat['central_95_percent_range'][0]:.0f}-"
+                    f"{lat['central_95_percent_range'][1]:.0f} ms | {r['target_ms']:.0f} ms | `{r['command']}` | "
+                    f"{r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -145,7 +207,8 @@ def render() -> str:
     sections = [rows for rows in (_closed_loop_rows(closed_loop) if closed_loop else None,
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
-    return HEADER + "\n".join("\n".join(rows) for rows in sections)
+    return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
+            + _listen_section(results))
 
 
 def main(argv=None) -> int:
