@@ -2,7 +2,7 @@
 
 The script reads the page's data from ``<script type="application/json" id="episode-data">`` and builds
 everything from it with ``textContent`` and canvas drawing (no string ever becomes markup). State it
-keeps in the DOM, for readers and for the browser test (``tests/test_viewer_browser.py``):
+keeps in the DOM, for readers and for the browser test (``tests/data/test_viewer_browser.py``):
 
 * ``#viewer[data-time]``: the current time (s since the episode start), ``[data-playing]`` 1 or 0,
   ``[data-ready]`` 1 once the page is built;

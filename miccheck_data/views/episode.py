@@ -2,7 +2,7 @@
 
 Two classes provide it: ``miccheck_data.reader.EpisodeReader`` (an episode file) and
 ``miccheck_data.hub.episodes.HubEpisode`` (a row of a Hugging Face ``datasets`` copy). Neither imports
-this module; they satisfy it structurally, and ``tests/test_views.py`` checks both with ``isinstance``
+this module; they satisfy it structurally, and ``tests/data/test_views.py`` checks both with ``isinstance``
 and by reading each through a view. A new episode source (a simulator, a remote store) that provides
 these members can be handed to the views as a list.
 

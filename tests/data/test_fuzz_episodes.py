@@ -20,7 +20,7 @@ from miccheck_data import AudioSpec, EpisodeWriter
 
 from conftest import T0, write_episode
 
-CHILD = Path(__file__).with_name("_fuzz_episodes_child.py")
+CHILD = Path(__file__).resolve().parents[1] / "_fuzz_episodes_child.py"
 SEED = 12
 # per base file: single-byte XOR anywhere, XOR outside chunks, random blocks, zero blocks, truncations
 RECORDED = (90, 45, 35, 20, 25)  # 215

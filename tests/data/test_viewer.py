@@ -23,7 +23,7 @@ from _viewer_pages import (HOSTILE_DATA, HOSTILE_KIND, HOSTILE_LABEL, HOSTILE_OB
                            write_hostile_episode)
 from conftest import write_episode
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cli(*args, cwd=None):

@@ -226,7 +226,7 @@ def test_stream_attributes_are_the_schema_tables(episode_path):
 
     from miccheck_data import schema
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "schema.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "schema.md").read_text(encoding="utf-8")
     with h5py.File(episode_path, "r") as f:
         groups = {top: [f[top]] if top == "robot" else [f[top][n] for n in f[top]] for top in schema.STREAM_ATTRS}
         assert all(groups.values()), {k: len(v) for k, v in groups.items()}

@@ -1,6 +1,6 @@
 """Run folders saved in format miccheck-act-policy/1 still load and act exactly as they did.
 
-The fixture (tests/data/act_policy_v1, see its README) was saved by the code before the front end moved
+The fixture (tests/fixtures/act_policy_v1, see its README) was saved by the code before the front end moved
 into ACTConfig and the policy's normaliser; its expected chunk was computed by that code.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from miccheck_models.act.model import ACT
 from miccheck_models.act.policy import FORMAT, ACTPolicy
 from miccheck_models.act.runtime import ObservationEncoder
 
-FIXTURE = Path(__file__).parent / "data" / "act_policy_v1"
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "act_policy_v1"
 WEIGHTS_SHA256 = "8ef17a399b37f95ceeec6529d409fea28e77fee727de2b5f1ba55c24328b2cb3"
 
 

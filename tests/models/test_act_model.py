@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from miccheck_models.act import ACT, ACTConfig, ACTPolicy, TemporalEnsembler, count_parameters, make_optimizer
 

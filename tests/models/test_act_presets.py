@@ -13,7 +13,7 @@ from miccheck_models.act.presets import PRESETS, SOUND_SORTING, get_preset
 from miccheck_models.act.train import ACTTrainConfig
 from miccheck_models.cli import train_act_parser, train_config_from_args
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 TRAIN = ["train", "act", "--dataset", "d", "--out", "o"]
 
 

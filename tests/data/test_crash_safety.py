@@ -15,7 +15,7 @@ from miccheck_data import Dataset, EpisodeReader
 from miccheck_data.recover import recover_path
 from miccheck_data.validate import validate_episode
 
-CHILD = Path(__file__).with_name("_crash_child.py")
+CHILD = Path(__file__).resolve().parents[1] / "_crash_child.py"
 
 
 def _run_and_kill(path: Path, flush_interval: float, after_s: float) -> int:
