@@ -199,6 +199,24 @@ def _listen_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _sim_speed_section(results: list[dict]) -> str:
+    """Simulated episodes against real time (``bench_sim_rollout.py``)."""
+    results = [r for r in results if r.get("kind") == "sim_speed"]
+    if not results:
+        return ""
+    rows = ["## Simulated episodes against real time (sound-sorting rig through `RecordingSession`)", "",
+            "Simulated seconds per wall-clock second (and per CPU second); the rig's clock advances with the "
+            "simulation, so nothing waits for real time. Target: at least 5x.", "",
+            "| result | path | episodes | simulated | wall | real-time factor (wall / CPU) | command | commit | date | "
+            "load avg |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for path, f in r["figures"].items():
+            rows.append(f"| `{r['name']}` | {path} | {f['episodes']} | {f['simulated_s']:.1f} s | {f['wall_s']:.1f} s | "
+                        f"{f['realtime_factor_wall']:.1f}x / {f['realtime_factor_cpu']:.1f}x | `{r['command']}` | "
+                        f"{r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -208,7 +226,7 @@ def render() -> str:
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
-            + _listen_section(results))
+            + _listen_section(results) + _sim_speed_section(results))
 
 
 def main(argv=None) -> int:
