@@ -20,8 +20,10 @@ The signal path, in frames of ``frame_s`` (5 ms) every ``hop_s`` (2.5 ms):
 4. Sustained activity (presses, drags): hysteresis on ``slow``: on above ``floor + on_db``, off
    below ``floor + off_db``; gaps shorter than ``max_gap_s`` are bridged (a drag's speed reversal,
    a press's quiet hold), and an active run without an onset counts only if it lasts at least
-   ``min_sustained_s`` and reaches ``sustained_db`` above the floor (a motor's approach sweep is
-   short and soft next to a drag).
+   ``min_sustained_s`` and its median lies ``sustained_db`` (20 dB) above the floor: a servo moving
+   the arm in the air (gear whine, broadband motor noise) holds 9-16 dB over the floor for a second
+   or more, since the mic chain's 30 Hz high-pass lowered the floor (detector 2's 15 dB let it
+   through); a press or drag without a touch-down transient sits 25 dB and more above it.
 5. Intervals: each onset opens a contact that lasts until the activity ends (at least
    ``min_contact_s``) or until the next onset that splits it: an onset inside ongoing sound starts a
    new contact only if its peak (within 20 ms) stands ``split_db`` above the mean level of the ``split_before_s`` before
@@ -45,7 +47,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 __all__ = ["DETECTOR_VERSION", "ContactParams", "detect_contacts", "frame_energy_db"]
 
-DETECTOR_VERSION = "2"
+DETECTOR_VERSION = "3"
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class ContactParams:
     split_before_s: float = 0.1
     on_db: float = 12.0
     off_db: float = 6.0
-    sustained_db: float = 15.0
+    sustained_db: float = 20.0
     max_gap_s: float = 0.3
     min_sustained_s: float = 0.35
     min_contact_s: float = 0.02
