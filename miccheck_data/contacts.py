@@ -21,9 +21,10 @@ The signal path, in frames of ``frame_s`` (5 ms) every ``hop_s`` (2.5 ms):
    below ``floor + off_db``; gaps shorter than ``max_gap_s`` are bridged (a drag's speed reversal,
    a press's quiet hold), and an active run without an onset counts only if it lasts at least
    ``min_sustained_s`` and its median lies ``sustained_db`` (20 dB) above the floor: a servo moving
-   the arm in the air (gear whine, broadband motor noise) holds 9-16 dB over the floor for a second
-   or more, since the mic chain's 30 Hz high-pass lowered the floor (detector 2's 15 dB let it
-   through); a press or drag without a touch-down transient sits 25 dB and more above it.
+   the arm in the air (gear whine, broadband motor noise) holds a median of 9-16 dB over the floor
+   for a second or more (detector 2's 15 dB sat inside that range, so blank takes flipped to
+   contact with small changes of the mic chain); a press or drag without a touch-down transient
+   sits 25 dB and more above it.
 5. Intervals: each onset opens a contact that lasts until the activity ends (at least
    ``min_contact_s``) or until the next onset that splits it: an onset inside ongoing sound starts a
    new contact only if its peak (within 20 ms) stands ``split_db`` above the mean level of the ``split_before_s`` before
