@@ -146,8 +146,14 @@ class ACTPolicy:
         actions, _ = self.model(self.observation_to_batch(observation))
         return self.normalizer.unnormalize(ACTION, actions[0].float()).cpu().numpy().astype(np.float32)
 
-    def select_action(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
-        """One action (action_dim,) in robot units for this control step."""
+    def needs_observation(self) -> bool:
+        """Whether the next :meth:`select_action` predicts a chunk (and so reads its observation) rather than
+        returning an action queued from the last chunk; a caller may skip encoding inputs when it is False."""
+        return self.ensembler is not None or not self.action_queue
+
+    def select_action(self, observation: Mapping[str, np.ndarray] | None) -> np.ndarray:
+        """One action (action_dim,) in robot units for this control step (``observation`` may be None
+        when :meth:`needs_observation` is False: the action comes from the queue)."""
         if self.ensembler is not None:
             return self.ensembler.update(self.predict_chunk(observation)).astype(np.float32)
         if not self.action_queue:

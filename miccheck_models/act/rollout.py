@@ -100,9 +100,14 @@ class PolicyActionSource:
                 return None  # no image yet
             images[cam] = frame.rgb
         self._last_elapsed = observation.elapsed_s
-        audio = self._episode_audio(observation) if self.encoder.use_audio else None
         t0 = time.perf_counter()
-        action = self.policy.select_action(self.encoder.encode(images, observation.state, audio))
+        if not self.policy.needs_observation() and not self.encoder.state_velocity:
+            # the rest of the last chunk: nothing to encode (with state velocities the encoder must see
+            # every step's state)
+            action = self.policy.select_action(None)
+        else:
+            audio = self._episode_audio(observation) if self.encoder.use_audio else None
+            action = self.policy.select_action(self.encoder.encode(images, observation.state, audio))
         self._seconds += time.perf_counter() - t0
         self.calls += 1
         return action
