@@ -9,16 +9,22 @@ from miccheck_data.cli_types import fraction, int_list, non_negative, positive
 
 
 def cmd_train_melcnn(args) -> int:
+    from .melcnn.recipes import recipe
     from .melcnn.report import train_lines
-    from .melcnn.train import TrainConfig, model_config_for, train_melcnn
+    from .melcnn.train import model_config_for, train_melcnn
 
-    tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
-                     val_fraction=args.val_fraction, test_fraction=args.test_fraction, group_by=args.group_by,
-                     hold_out=args.hold_out, label_key=args.label_key, clip=args.clip, num_workers=args.workers,
-                     train_split=args.train_split, test_split=args.test_split, augment=not args.no_augment,
-                     balance=not args.no_balance, patience=args.patience or None)
+    # Flags left out (None) take the recipe's value; --no-augment / --no-balance only ever turn off.
+    tc, model_overrides = recipe(args.recipe, train=dict(
+        epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
+        val_fraction=args.val_fraction, test_fraction=args.test_fraction, group_by=args.group_by,
+        hold_out=args.hold_out, label_key=args.label_key, clip=args.clip, num_workers=args.workers,
+        train_split=args.train_split, test_split=args.test_split, augment=False if args.no_augment else None,
+        balance=False if args.no_balance else None, patience=args.patience),
+        model=dict(freq_bands=args.freq_bands, pool=args.pool, dropout=args.dropout))
+    if tc.patience == 0:
+        tc.patience = None  # --patience 0: never stop early
     model_cfg = model_config_for(args.dataset, label_key=args.label_key,
-                                 channels=args.channels, kernel_size=args.kernel_size)
+                                 channels=args.channels, kernel_size=args.kernel_size, **model_overrides)
     m = train_melcnn(args.dataset, args.out, train_cfg=tc, model_cfg=model_cfg, resume=args.resume)
     print("\n".join(train_lines(m)))
     print(f"confusion matrix (test, shipped model): {Path(args.out) / 'confusion.png'}; "
@@ -173,9 +179,13 @@ def register(sub) -> None:
     m = ts.add_parser("melcnn", help="Mel-spectrogram CNN classifier")
     m.add_argument("--dataset", required=True, type=Path)
     m.add_argument("--out", required=True, type=Path)
-    m.add_argument("--epochs", type=positive(int), default=200, help="at most (early stopping, --patience); paper: 2000")
-    m.add_argument("--batch-size", type=positive(int), default=32)
-    m.add_argument("--lr", type=positive(float), default=3e-4)
+    m.add_argument("--recipe", choices=("default", "paper"), default="default",
+                   help="the settings every flag left out takes (miccheck_models/melcnn/recipes.py): default = the "
+                        "shipped recipe; paper = 2000 epochs, no early stopping, no augmentation (cached log-Mel), "
+                        "plain loss, global pooling (--freq-bands 1)")
+    m.add_argument("--epochs", type=positive(int), help="at most (early stopping, --patience); default 200, paper 2000")
+    m.add_argument("--batch-size", type=positive(int), help="default 32 (as the paper)")
+    m.add_argument("--lr", type=positive(float), help="Adam learning rate; default 3e-4 (as the paper)")
     m.add_argument("--seed", type=int, default=0)
     add_split_arguments(m)
     m.add_argument("--val-fraction", type=fraction, default=0.2, help="validation share (of the rest, for held-out/manifest)")
@@ -187,8 +197,13 @@ def register(sub) -> None:
     m.add_argument("--no-augment", action="store_true",
                    help="no waveform augmentation (default: time shift, gain, added noise, mixing)")
     m.add_argument("--no-balance", action="store_true", help="plain loss (default: class-balanced)")
-    m.add_argument("--patience", type=non_negative(int), default=20,
-                   help="stop after this many epochs without a better validation balanced accuracy (0: never)")
+    m.add_argument("--patience", type=non_negative(int),
+                   help="stop after this many epochs without a better validation balanced accuracy (0: never); "
+                        "default 20, paper never")
+    m.add_argument("--freq-bands", type=positive(int),
+                   help="Mel bands the final average pooling keeps (1: global pooling); default 4, paper 1")
+    m.add_argument("--pool", type=positive(int), help="max-pool size after blocks 1-2 (1: none); default 2")
+    m.add_argument("--dropout", type=non_negative(float), help="dropout before the classifier; default 0.2")
     m.add_argument("--channels", type=int_list, default=(16, 32, 64), help="widths of the three Conv-BN-ReLU blocks")
     m.add_argument("--kernel-size", type=positive(int), default=3)
     m.add_argument("--workers", type=non_negative(int), default=2)

@@ -1,0 +1,151 @@
+"""The paper's Mel-CNN protocol at full length on the simulated material benchmark: global vs 4-band pooling.
+
+    python benchmarks/bench_melcnn_paper.py --pooling global [--epochs 2000] [--threads 1]
+    python benchmarks/bench_melcnn_paper.py --pooling bands4 [--epochs 2000] [--threads 1]
+    python benchmarks/bench_melcnn_paper.py --measure 20        # seconds per epoch only; writes no result
+
+Both arms train with ``--recipe paper`` (2000 epochs, no early stopping, Adam 3e-4, batch 32, plain
+cross-entropy, no augmentation, so each window's log-Mel is computed once and every epoch trains
+from the cached tensors) on the same data (``miccheck synth materials``, seed 0, default size), the
+same episode-grouped split and the same seed; they differ only in the final pooling: ``global``
+(``freq_bands=1``, the paper) or ``bands4`` (``freq_bands=4``, the shipped model). The checkpoint is
+chosen on validation and reported on test, beside the last epoch, the linear baseline and chance.
+
+Writes ``benchmarks/results/melcnn_materials_paper2000_<pooling>.json`` (or ``..._paper_epochs<N>_...``
+for a shorter run), with the learning curve (train loss, validation accuracy per epoch), wall time,
+epochs/s and the projected time for 2000 epochs, and redraws ``..._curves.png`` with every arm of that
+length. The arms can run at once, one process each (``--threads 1``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.melcnn_results import result, run_record, show  # noqa: E402
+
+POOLINGS = {"global": 1, "bands4": 4}  # freq_bands of the final adaptive average pool
+PAPER_EPOCHS = 2000
+
+
+def tag(epochs: int) -> str:
+    return "paper2000" if epochs == PAPER_EPOCHS else f"paper_epochs{epochs}"
+
+
+def dataset(args) -> Path:
+    from miccheck_data import Dataset
+
+    data = args.work / f"materials_seed{args.data_seed}_takes{args.takes_per_class}"
+    if not Dataset.is_dataset(data):
+        from recorders.sim.materials import write_materials_dataset  # the benchmark, not the models, uses the simulator
+
+        write_materials_dataset(data, seed=args.data_seed, takes_per_class=args.takes_per_class,
+                                duration_s=args.duration, workers=args.threads, progress=False)
+    return data
+
+
+def train_arm(args, data: Path, pooling: str, epochs: int, out: Path) -> tuple[dict, dict, float]:
+    """One ``train_melcnn`` with the paper recipe; returns its metrics, history and wall seconds."""
+    from miccheck_models.melcnn.recipes import recipe
+    from miccheck_models.melcnn.train import model_config_for, train_melcnn
+
+    tc, model_kw = recipe("paper", train={"epochs": epochs, "seed": args.seed, "num_workers": 0},
+                          model={"freq_bands": POOLINGS[pooling]})
+    t = time.perf_counter()
+    m = train_melcnn(data, out, train_cfg=tc, model_cfg=model_config_for(data, **model_kw),
+                     resume=args.resume, progress=False)
+    return m, json.loads((out / "history.json").read_text()), time.perf_counter() - t
+
+
+def plot(results_dir: Path, name_tag: str) -> Path | None:
+    """Train loss and validation accuracy per epoch of every arm written for this length."""
+    from matplotlib.figure import Figure
+
+    arms = [(p, json.loads(f.read_text())) for p in POOLINGS
+            if (f := results_dir / f"melcnn_materials_{name_tag}_{p}.json").exists()]
+    if not arms:
+        return None
+    fig = Figure(figsize=(11, 4))
+    ax_loss, ax_acc = fig.subplots(1, 2)
+    for pooling, r in arms:
+        c = r["learning_curve"]
+        ax_loss.plot(c["epoch"], c["train_loss"], label=f"{pooling} pooling", lw=0.8)
+        ax_acc.plot(c["epoch"], c["val_accuracy"], label=f"{pooling} (test, chosen: "
+                    f"{r['figures']['cnn_selected']['accuracy']:.3f} @ epoch {r['runs'][0]['best_epoch']})", lw=0.8)
+    ax_loss.set(xlabel="epoch", ylabel="train loss (cross-entropy)", yscale="log")
+    ax_acc.set(xlabel="epoch", ylabel="validation accuracy")
+    for ax in (ax_loss, ax_acc):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Mel-CNN, paper protocol ({name_tag}), simulated materials seed 0, episode-grouped split", fontsize=10)
+    fig.tight_layout()
+    path = results_dir / f"melcnn_materials_{name_tag}_curves.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--pooling", choices=tuple(POOLINGS), nargs="+", default=list(POOLINGS))
+    ap.add_argument("--epochs", type=int, default=PAPER_EPOCHS)
+    ap.add_argument("--measure", type=int, metavar="N", help="train N epochs per arm, print seconds per epoch, write no result")
+    ap.add_argument("--seed", type=int, default=0, help="split and training seed (the same for both arms)")
+    ap.add_argument("--data-seed", type=int, default=0)
+    ap.add_argument("--takes-per-class", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=4.0, help="seconds per take")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (other jobs share the CPU)")
+    ap.add_argument("--resume", action="store_true", help="continue an arm's run folder from its checkpoint")
+    ap.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_melcnn_paper")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    from miccheck_data import Dataset
+    from miccheck_models.melcnn.report import train_lines
+
+    data = dataset(args)
+    n_classes = len(Dataset.open(data).summary()["labels"]["object"])
+    epochs = args.measure or args.epochs
+    command = " ".join(["python", "benchmarks/bench_melcnn_paper.py", *(argv if argv is not None else sys.argv[1:])])
+    for pooling in args.pooling:
+        load_before = os.getloadavg()
+        out = args.work / (f"measure{epochs}_{pooling}" if args.measure else f"{tag(epochs)}_{pooling}")
+        m, history, seconds = train_arm(args, data, pooling, epochs, out)
+        per_epoch = m["train_seconds"] / max(m["epochs_run"], 1)
+        timing = {"threads": args.threads, "feature_seconds": m["feature_seconds"], "train_seconds": m["train_seconds"],
+                  "seconds_per_epoch": round(per_epoch, 3), "epochs_per_s": round(1 / per_epoch, 3) if per_epoch else None,
+                  "projected_seconds_2000_epochs": round(per_epoch * PAPER_EPOCHS, 0),
+                  "train_windows_per_s": m["train_windows_per_s"]}
+        print(f"\n== {pooling} pooling, {m['epochs_run']} epochs in {seconds:.0f} s (load average {load_before}): "
+              f"{per_epoch:.2f} s/epoch, projected {per_epoch * PAPER_EPOCHS / 60:.0f} min for {PAPER_EPOCHS} epochs\n"
+              + "\n".join(train_lines(m)), flush=True)
+        if args.measure:
+            continue
+        res = result(f"melcnn_materials_{tag(epochs)}_{pooling}", command, [run_record(m, args.seed, seconds)],
+                     n_classes, load_before, seconds,
+                     dataset=f"simulated materials (synth seed {args.data_seed}, {args.takes_per_class} takes x "
+                             f"{n_classes} classes, {args.duration:g} s)",
+                     split=m["split"]["description"],
+                     recipe=f"--recipe paper: {epochs} epochs{'' if epochs == PAPER_EPOCHS else f' (paper: {PAPER_EPOCHS})'}, "
+                            "no early stopping, Adam 3e-4, batch 32, plain cross-entropy, no augmentation "
+                            "(log-Mel cached once), max-pool 2 after blocks 1-2, dropout 0.2",
+                     pooling=f"{pooling}: AdaptiveAvgPool2d(({POOLINGS[pooling]}, 1))", timing=timing,
+                     learning_curve={k: history[k] for k in ("epoch", "train_loss", "train_accuracy", "val_loss",
+                                                             "val_accuracy", "val_balanced_accuracy")})
+        args.results.mkdir(parents=True, exist_ok=True)
+        path = args.results / f"{res['name']}.json"
+        path.write_text(json.dumps(res, indent=1) + "\n")
+        show(res)
+        print(f"results: {path}; curves: {plot(args.results, tag(epochs))}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
