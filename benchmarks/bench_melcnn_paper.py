@@ -14,7 +14,9 @@ chosen on validation and reported on test, beside the last epoch, the linear bas
 Writes ``benchmarks/results/melcnn_materials_paper2000_<pooling>.json`` (or ``..._paper_epochs<N>_...``
 for a shorter run), with the learning curve (train loss, validation accuracy per epoch), wall time,
 epochs/s and the projected time for 2000 epochs, and redraws ``..._curves.png`` with every arm of that
-length. The arms can run at once, one process each (``--threads 1``).
+length. The arms can run at once, one process each (``--threads 1``), and in chunks: ``--resume --epochs N``
+continues each arm's run folder (``runs/bench_melcnn_paper/paper_<pooling>``) to epoch N, and the timing
+sums the chunks (each chunk recomputes the cached features once and refits the baseline).
 """
 from __future__ import annotations
 
@@ -50,17 +52,41 @@ def dataset(args) -> Path:
     return data
 
 
-def train_arm(args, data: Path, pooling: str, epochs: int, out: Path) -> tuple[dict, dict, float]:
-    """One ``train_melcnn`` with the paper recipe; returns its metrics, history and wall seconds."""
+def train_arm(args, data: Path, pooling: str, epochs: int, out: Path) -> tuple[dict, dict, dict]:
+    """One ``train_melcnn`` with the paper recipe (continued from ``out``'s checkpoint with ``--resume``);
+    returns its metrics, history and timing over every chunk of the run (``out/bench_timing.json``)."""
+    import torch
+
     from miccheck_models.melcnn.recipes import recipe
     from miccheck_models.melcnn.train import model_config_for, train_melcnn
 
+    timing_path = out / "bench_timing.json"
+    chunks = json.loads(timing_path.read_text())["chunks"] if args.resume and timing_path.exists() else []
+    ckpt = out / "checkpoint.pt"
+    start = int(torch.load(ckpt, map_location="cpu", weights_only=False)["epoch"]) if args.resume and ckpt.exists() else 0
     tc, model_kw = recipe("paper", train={"epochs": epochs, "seed": args.seed, "num_workers": 0},
                           model={"freq_bands": POOLINGS[pooling]})
-    t = time.perf_counter()
+    load_before, t, cpu = os.getloadavg(), time.perf_counter(), time.process_time()
     m = train_melcnn(data, out, train_cfg=tc, model_cfg=model_config_for(data, **model_kw),
                      resume=args.resume, progress=False)
-    return m, json.loads((out / "history.json").read_text()), time.perf_counter() - t
+    chunks.append({"from_epoch": start, "to_epoch": m["epochs_run"], "wall_seconds": round(time.perf_counter() - t, 1),
+                   "cpu_seconds": round(time.process_time() - cpu, 1), "train_seconds": m["train_seconds"],
+                   "feature_seconds": m["feature_seconds"], "load_average_before": load_before,
+                   "load_average_after": os.getloadavg()})
+    timing_path.write_text(json.dumps({"chunks": chunks}, indent=1))
+    trained = sum(c["to_epoch"] - c["from_epoch"] for c in chunks)
+    train_s = sum(c["train_seconds"] for c in chunks)
+    per_epoch = train_s / max(trained, 1)
+    # CPU time includes each chunk's feature pass, baseline fit and evaluation: an upper bound per epoch.
+    cpu_per_epoch = sum(c["cpu_seconds"] for c in chunks) / max(trained, 1)
+    timing = {"threads": args.threads, "nice": os.nice(0), "chunks": chunks,
+              "untimed_epochs": m["epochs_run"] - trained,  # run before timing was kept (not in the figures below)
+              "wall_seconds": round(sum(c["wall_seconds"] for c in chunks), 1), "train_seconds": round(train_s, 1),
+              "seconds_per_epoch": round(per_epoch, 3), "epochs_per_s": round(1 / per_epoch, 4) if per_epoch else None,
+              "cpu_seconds_per_epoch": round(cpu_per_epoch, 3),
+              "projected_seconds_2000_epochs": round(per_epoch * PAPER_EPOCHS),
+              "projected_cpu_seconds_2000_epochs": round(cpu_per_epoch * PAPER_EPOCHS)}
+    return m, json.loads((out / "history.json").read_text()), timing
 
 
 def plot(results_dir: Path, name_tag: str) -> Path | None:
@@ -116,19 +142,15 @@ def main(argv=None) -> int:
     command = " ".join(["python", "benchmarks/bench_melcnn_paper.py", *(argv if argv is not None else sys.argv[1:])])
     for pooling in args.pooling:
         load_before = os.getloadavg()
-        out = args.work / (f"measure{epochs}_{pooling}" if args.measure else f"{tag(epochs)}_{pooling}")
-        m, history, seconds = train_arm(args, data, pooling, epochs, out)
-        per_epoch = m["train_seconds"] / max(m["epochs_run"], 1)
-        timing = {"threads": args.threads, "feature_seconds": m["feature_seconds"], "train_seconds": m["train_seconds"],
-                  "seconds_per_epoch": round(per_epoch, 3), "epochs_per_s": round(1 / per_epoch, 3) if per_epoch else None,
-                  "projected_seconds_2000_epochs": round(per_epoch * PAPER_EPOCHS, 0),
-                  "train_windows_per_s": m["train_windows_per_s"]}
+        out = args.work / (f"measure{epochs}_{pooling}" if args.measure else f"paper_{pooling}")
+        m, history, timing = train_arm(args, data, pooling, epochs, out)
+        seconds, per_epoch = timing["wall_seconds"], timing["seconds_per_epoch"]
         print(f"\n== {pooling} pooling, {m['epochs_run']} epochs in {seconds:.0f} s (load average {load_before}): "
-              f"{per_epoch:.2f} s/epoch, projected {per_epoch * PAPER_EPOCHS / 60:.0f} min for {PAPER_EPOCHS} epochs\n"
-              + "\n".join(train_lines(m)), flush=True)
+              f"{per_epoch:.2f} s/epoch ({timing['cpu_seconds_per_epoch']:.2f} CPU s), projected "
+              f"{per_epoch * PAPER_EPOCHS / 60:.0f} min for {PAPER_EPOCHS} epochs\n" + "\n".join(train_lines(m)), flush=True)
         if args.measure:
             continue
-        res = result(f"melcnn_materials_{tag(epochs)}_{pooling}", command, [run_record(m, args.seed, seconds)],
+        res = result(f"melcnn_materials_{tag(m['epochs_run'])}_{pooling}", command, [run_record(m, args.seed, seconds)],
                      n_classes, load_before, seconds,
                      dataset=f"simulated materials (synth seed {args.data_seed}, {args.takes_per_class} takes x "
                              f"{n_classes} classes, {args.duration:g} s)",
@@ -143,7 +165,7 @@ def main(argv=None) -> int:
         path = args.results / f"{res['name']}.json"
         path.write_text(json.dumps(res, indent=1) + "\n")
         show(res)
-        print(f"results: {path}; curves: {plot(args.results, tag(epochs))}", flush=True)
+        print(f"results: {path}; curves: {plot(args.results, tag(m['epochs_run']))}", flush=True)
     return 0
 
 

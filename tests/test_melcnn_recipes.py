@@ -38,29 +38,25 @@ def test_paper_recipe_trains_from_features_computed_once(tone_dataset, tmp_path,
     counts = []
     for epochs in (1, 3):
         calls.clear()
-        tc, model_kw = recipe("paper", train={"epochs": epochs, "num_workers": 0})
+        tc, model_kw = recipe("paper", train={"epochs": epochs, "num_workers": 0, "baseline": False})
         train_melcnn(tone_dataset.root, tmp_path / f"e{epochs}", train_cfg=tc,
                      model_cfg=model_config_for(tone_dataset.root, **model_kw), progress=False)
         counts.append(sum(calls))
     assert counts[0] == counts[1] > 0  # every window once (train, val, test sides), whatever the epochs
+    assert json.loads((tmp_path / "e3" / "cnn" / "config.json").read_text())["freq_bands"] == 1  # global pooling
 
 
 def test_cli_paper_recipe_runs_two_epochs_without_early_stopping(tone_dataset, tmp_path):  # noqa: F811
     run = tmp_path / "paper"
     cli = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "train", "melcnn", "--recipe", "paper",
-                          "--dataset", str(tone_dataset.root), "--out", str(run), "--epochs", "2", "--workers", "0"],
+                          "--dataset", str(tone_dataset.root), "--out", str(run), "--epochs", "2", "--workers", "0",
+                          "--freq-bands", "4"],
                          capture_output=True, text=True, timeout=300)
     assert cli.returncode == 0, cli.stderr
     assert "Mel-CNN, test, checkpoint of epoch" in cli.stdout and "linear baseline" in cli.stdout and "chance" in cli.stdout
     m = json.loads((run / "metrics.json").read_text())
     assert (m["epochs"], m["epochs_run"], m["patience"], m["stopped_early"]) == (2, 2, None, False)
     assert m["augment"] is False and m["balance"] is False and m["evaluated_on"] == "test"
-    assert json.loads((run / "cnn" / "config.json").read_text())["freq_bands"] == 1  # the paper's global pooling
+    assert json.loads((run / "cnn" / "config.json").read_text())["freq_bands"] == 4  # an explicit flag beats the recipe
     train = json.loads((run / "train_config.json").read_text())["train"]
     assert (train["lr"], train["batch_size"]) == (3e-4, 32)
-    bands = tmp_path / "bands4"
-    cli = subprocess.run([sys.executable, "-m", "miccheck_data.cli", "train", "melcnn", "--recipe", "paper",
-                          "--freq-bands", "4", "--dataset", str(tone_dataset.root), "--out", str(bands),
-                          "--epochs", "1", "--workers", "0"], capture_output=True, text=True, timeout=300)
-    assert cli.returncode == 0, cli.stderr
-    assert json.loads((bands / "cnn" / "config.json").read_text())["freq_bands"] == 4
