@@ -127,6 +127,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=4.0, help="seconds per take")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (other jobs share the CPU)")
     ap.add_argument("--resume", action="store_true", help="continue an arm's run folder from its checkpoint")
+    ap.add_argument("--note", help="how the run went, kept in the result file")
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_melcnn_paper")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -158,6 +159,7 @@ def main(argv=None) -> int:
                      recipe=f"--recipe paper: {epochs} epochs{'' if epochs == PAPER_EPOCHS else f' (paper: {PAPER_EPOCHS})'}, "
                             "no early stopping, Adam 3e-4, batch 32, plain cross-entropy, no augmentation "
                             "(log-Mel cached once), max-pool 2 after blocks 1-2, dropout 0.2",
+                     **({"note": args.note} if args.note else {}),
                      pooling=f"{pooling}: AdaptiveAvgPool2d(({POOLINGS[pooling]}, 1))", timing=timing,
                      learning_curve={k: history[k] for k in ("epoch", "train_loss", "train_accuracy", "val_loss",
                                                              "val_accuracy", "val_balanced_accuracy")})
