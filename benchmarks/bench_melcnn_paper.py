@@ -78,14 +78,15 @@ def train_arm(args, data: Path, pooling: str, epochs: int, out: Path) -> tuple[d
     train_s = sum(c["train_seconds"] for c in chunks)
     per_epoch = train_s / max(trained, 1)
     # CPU time includes each chunk's feature pass, baseline fit and evaluation: an upper bound per epoch.
-    cpu_per_epoch = sum(c["cpu_seconds"] for c in chunks) / max(trained, 1)
+    cpus = [c.get("cpu_seconds") for c in chunks]  # None: a chunk run before CPU time was kept
+    cpu_per_epoch = sum(cpus) / max(trained, 1) if None not in cpus else None
     timing = {"threads": args.threads, "nice": os.nice(0), "chunks": chunks,
               "untimed_epochs": m["epochs_run"] - trained,  # run before timing was kept (not in the figures below)
               "wall_seconds": round(sum(c["wall_seconds"] for c in chunks), 1), "train_seconds": round(train_s, 1),
               "seconds_per_epoch": round(per_epoch, 3), "epochs_per_s": round(1 / per_epoch, 4) if per_epoch else None,
-              "cpu_seconds_per_epoch": round(cpu_per_epoch, 3),
+              "cpu_seconds_per_epoch": None if cpu_per_epoch is None else round(cpu_per_epoch, 3),
               "projected_seconds_2000_epochs": round(per_epoch * PAPER_EPOCHS),
-              "projected_cpu_seconds_2000_epochs": round(cpu_per_epoch * PAPER_EPOCHS)}
+              "projected_cpu_seconds_2000_epochs": None if cpu_per_epoch is None else round(cpu_per_epoch * PAPER_EPOCHS)}
     return m, json.loads((out / "history.json").read_text()), timing
 
 
@@ -147,7 +148,7 @@ def main(argv=None) -> int:
         m, history, timing = train_arm(args, data, pooling, epochs, out)
         seconds, per_epoch = timing["wall_seconds"], timing["seconds_per_epoch"]
         print(f"\n== {pooling} pooling, {m['epochs_run']} epochs in {seconds:.0f} s (load average {load_before}): "
-              f"{per_epoch:.2f} s/epoch ({timing['cpu_seconds_per_epoch']:.2f} CPU s), projected "
+              f"{per_epoch:.2f} s/epoch (CPU s: {timing['cpu_seconds_per_epoch']}), projected "
               f"{per_epoch * PAPER_EPOCHS / 60:.0f} min for {PAPER_EPOCHS} epochs\n" + "\n".join(train_lines(m)), flush=True)
         if args.measure:
             continue
