@@ -46,8 +46,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     from miccheck_data import Dataset
-    from miccheck_data.sim.materials import INTERACTIONS
-    from miccheck_data.sim.materials_dataset import write_materials_dataset
+    from recorders.sim.materials import INTERACTIONS
+    from recorders.sim.materials import write_materials_dataset
     from miccheck_models.melcnn.report import train_lines
     from miccheck_models.melcnn.train import TrainConfig, train_melcnn
 
