@@ -58,8 +58,8 @@ def annotate_contacts(target: str | Path, *, mic: str | None = None, params: Con
     from .dataset import Dataset
 
     target = Path(target)
-    if Dataset.is_dataset(target):
-        ds = Dataset.open(target)
+    if Dataset.is_dataset(target) or Path(target).is_dir():
+        ds = Dataset.open(target)  # a folder that is not a dataset: one clear error (no manifest.json)
         jobs = [(ds.episode_path(e), e["episode_id"]) for e in ds.entries]
     else:
         ds, jobs = _owning_dataset(target), [(target, None)]

@@ -240,6 +240,10 @@ def _specific(b) -> list[tuple[list, int]]:
               (["record", b["root"] / "r", "--config", b["missing"] / "rig.json"], 2),
               (["record", b["root"] / "r", "--config", b["text"]], 2),
               (["record", b["text"], "--sim", "--seconds", "0.2"], 2)]
+    cases += [(["annotate", "contacts", b["text"]], 2), (["annotate", "contacts", b["empty"]], 2),
+              (["view", b["text"]], 2), (["view", b["empty"]], 2),
+              (["listen", b["text"]], 2), (["listen", b["damaged_mel"][0]], 2),
+              (["listen", b["mel"], "--hop", "0"], 2)]
     return cases
 
 
