@@ -42,3 +42,10 @@ def test_standin_skip_fails_only_under_ci(ci, tmp_path):
         assert "CI is set, but this 'pulseaudio' test skipped: PulseAudio stand-in unavailable" in r.stdout
     else:
         assert r.returncode == 0 and "1 passed, 3 skipped" in summary, r.stdout
+
+
+def test_ci_script_parses():
+    """`.ci/run` is what CI runs: a syntax error there (an edit gone wrong) fails here first."""
+    script = TESTS.parent / ".ci" / "run"
+    r = subprocess.run(["bash", "-n", str(script)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
