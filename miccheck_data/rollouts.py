@@ -43,16 +43,16 @@ BINS = ("left", "right")
 NO_SCENE = ""
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval (95% for z = 1.96) of a binomial proportion ``k / n``, rounded to 3 places;
-    ``(0.0, 1.0)`` when ``n == 0``."""
+def wilson(k: int, n: int, z: float = 1.96, *, digits: int = 3) -> tuple[float, float]:
+    """Wilson score interval (95% for z = 1.96) of a binomial proportion ``k / n``, rounded to ``digits``
+    places; ``(0.0, 1.0)`` when ``n == 0``."""
     if n == 0:
         return (0.0, 1.0)
     p = k / n
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (round(max(0.0, c - h), 3), round(min(1.0, c + h), 3))
+    return (round(max(0.0, c - h), digits), round(min(1.0, c + h), digits))
 
 
 def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:

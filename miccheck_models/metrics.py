@@ -52,14 +52,10 @@ def chance_metrics(train_labels, test_labels, class_names: list[str]) -> dict:
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion k/n (e.g. an accuracy over n windows)."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (round(float(max(0.0, c - h)), 4), round(float(min(1.0, c + h)), 4))
+    """95% Wilson score interval of a binomial proportion k/n (e.g. an accuracy over n windows), 4 places."""
+    from miccheck_data.rollouts import wilson
+
+    return wilson(int(k), int(n), z, digits=4)
 
 
 def plot_confusion(metrics: dict, path: str | Path, title: str = "") -> Path:
