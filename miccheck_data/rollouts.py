@@ -31,7 +31,6 @@ whose decisions come from the audio, about 0 for one that decides from something
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 from .dataset import Dataset
 from .reader import EpisodeReader
