@@ -66,7 +66,7 @@ def cmd_train_act(args, *, quiet: bool = False) -> int:
 
 
 def cmd_eval_act(args) -> int:
-    """``miccheck eval act RUN --sim sound-sorting``: record the rollouts (``miccheck rollout``), print the table."""
+    """``miccheck eval act RUN [--sim TASK]``: record the rollouts (``miccheck rollout``), print the table."""
     from miccheck_data.rollouts import format_table
 
     from .act.evaluate import evaluate_act_sim
@@ -74,12 +74,12 @@ def cmd_eval_act(args) -> int:
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
                          temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds,
-                         swap_audio=args.swap_audio)
+                         swap_audio=args.swap_audio, task=args.sim)
     print(format_table(s["table"]))
-    from .act.evaluate import default_out_name
+    from .act.evaluate import default_out_name, results_name
 
-    out = Path(args.out or Path(args.run) / default_out_name(args.seed, args.swap_audio))
-    print(f"{s['n_action_steps']} actions per chunk; rollouts: {s['dataset']}; results: {out / 'eval_sound_sorting.json'}")
+    out = Path(args.out or Path(args.run) / default_out_name(args.seed, args.swap_audio, args.sim))
+    print(f"{s['n_action_steps']} actions per chunk; rollouts: {s['dataset']}; results: {out / results_name(args.sim)}")
     return 0
 
 
@@ -229,12 +229,13 @@ def register(sub) -> None:
     m.add_argument("--out", type=Path)
     m.set_defaults(func=cmd_eval_melcnn)
 
-    a = es.add_parser("act", help="closed loop in the simulated sound-sorting rig, recorded as rollouts",
+    a = es.add_parser("act", help="closed loop in a simulated task's rig, recorded as rollouts",
                       description="Record --episodes rollouts per condition with `miccheck rollout RUN OUT/rollouts "
-                                  "--sim sound-sorting` and print their success table; writes "
-                                  "OUT/eval_sound_sorting.json (OUT default: RUN/eval_seed<SEED>).")
+                                  "--sim TASK` and print their success table; writes OUT/eval_<task>.json "
+                                  "(OUT default: RUN/eval_seed<SEED> for sound-sorting, RUN/eval_<TASK>_seed<SEED> else).")
     a.add_argument("run", type=Path)
-    a.add_argument("--sim", default="sound-sorting", choices=("sound-sorting",))
+    a.add_argument("--sim", default="sound-sorting", metavar="TASK",
+                   help="the simulated task (a `miccheck rollout --sim` name; default sound-sorting)")
     a.add_argument("--episodes", type=positive(int), default=10, help="episodes per condition")
     a.add_argument("--seed", type=int, default=1000, help="scene i of either condition has seed (SEED, i)")
     a.add_argument("--out", type=Path, help="results folder (default: RUN/eval_seed<SEED>)")

@@ -9,7 +9,7 @@ heavy modules (OpenCV, PortAudio, h5py) only when they run.
     miccheck record OUT --episodes N --seconds S --task T --label key=value ... [--reset-seconds R]
                     [--leader-port P --follower-port P --camera DEV --mic NAME --calibration FILE | --config FILE.json]
     miccheck record OUT --sim [--fault-rate F]
-    miccheck record OUT --sim sound-sorting [--episodes N] [--seed S]
+    miccheck record OUT --sim TASK [--episodes N] [--seed S]   (TASK: sound-sorting, ...; recorders.sim.tasks)
 
 ``--label key=a,b,c`` gives episode 1 ``a``, episode 2 ``b``, ... (cycling), so one command can
 record a labelled series. Exit status of ``record``: 0 all episodes saved, 1 an episode ended with
@@ -22,6 +22,8 @@ import argparse
 import json
 import signal
 import sys
+
+from .sim.tasks import task_names
 
 
 def register(sub) -> None:
@@ -85,11 +87,12 @@ def register(sub) -> None:
     h.add_argument("--keep-torque", action="store_true", help="leave the follower's torque on when done")
     h.add_argument("--config", metavar="FILE.json", help="hardware (and session) settings as JSON")
     s = p.add_argument_group("simulation")
-    s.add_argument("--sim", nargs="?", const="standins", choices=("standins", "sound-sorting"), default=None,
+    s.add_argument("--sim", nargs="?", const="standins", choices=("standins", *task_names()), default=None,
                    metavar="RIG", help="record from a simulated rig: plain --sim (or --sim standins) for the "
                    "stand-ins (servo simulators on ptys, a paced video file, PulseAudio null sink or generated audio); "
-                   "--sim sound-sorting for scripted expert demonstrations in the sound-sorting simulator "
-                   "(episode i: screw when i is even, scene (--seed, i); --seconds caps an episode, default 30)")
+                   f"--sim TASK ({', '.join(task_names())}) for scripted expert demonstrations in that task's "
+                   "simulator (episode i: condition i mod the task's conditions, scene (--seed, i); --seconds caps "
+                   "an episode, default the task's)")
     s.add_argument("--fault-rate", type=float, default=0.0, help="per-reply servo fault probability (--sim)")
     s.add_argument("--sim-video", metavar="FILE", help="video file for the simulated camera")
     s.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
@@ -210,20 +213,21 @@ def _install_sigterm() -> None:
         pass
 
 
-def _record_sound_sorting(args, err) -> int:
-    """``miccheck record OUT --sim sound-sorting``: expert demonstrations through the session."""
+def _record_sim_task(args, err) -> int:
+    """``miccheck record OUT --sim TASK``: the task's expert demonstrations through the session."""
     from miccheck_data import Dataset
 
-    from .sim.sound_sorting.rig import record_demonstrations
+    from .sim.tasks import task
 
+    rig = task(args.sim).rig()
     n = args.episodes if args.episodes is not None else 1
-    seconds = args.seconds if args.seconds is not None else 30.0
-    ds = Dataset.create(args.out, name=args.name or "sound-sorting", exist_ok=True)
-    results = record_demonstrations(ds, episodes=n, seed=args.seed, max_seconds=seconds,
-                                    status=False if args.quiet else sys.stderr)
+    seconds = args.seconds if args.seconds is not None else rig.DEMO_SECONDS
+    ds = Dataset.create(args.out, name=args.name or args.sim, exist_ok=True)
+    results = rig.record_demonstrations(ds, episodes=n, seed=args.seed, max_seconds=seconds,
+                                        status=False if args.quiet else sys.stderr)
     saved = [r for r in results if r.saved]
     ok = sum(bool(r.success) for r in saved)
-    print(f"recorded {len(saved)} sound-sorting demonstration(s) into {args.out} "
+    print(f"recorded {len(saved)} {args.sim} demonstration(s) into {args.out} "
           f"({sum(r.duration_s for r in saved):.1f} s simulated; {ok} succeeded)", file=sys.stderr)
     return 1 if any(r.end_reason == "error" for r in results) else 0
 
@@ -239,10 +243,10 @@ def cmd_record(args) -> int:
         print(f"miccheck: error: record: {msg}", file=sys.stderr)
         return code
 
-    if args.sim == "sound-sorting":
+    if args.sim in task_names():
         if args.config:
             return err("--config and --sim cannot be combined")
-        return _record_sound_sorting(args, err)
+        return _record_sim_task(args, err)
     try:
         config = {}
         if args.config:

@@ -3,9 +3,11 @@ is recorded as an episode.
 
     miccheck rollout RUN OUT --config RIG.json [--episodes N --seconds S ...]     the SO-101 arm
     miccheck rollout RUN OUT --sim [--sim-audio generator ...]                     the pty stand-ins (plumbing)
-    miccheck rollout RUN OUT --sim sound-sorting --episodes N --seed S             the simulated sound-sorting
-                                                                                   rig: N per condition
-    miccheck rollout RUN OUT --sim sound-sorting --swap-audio ...                  the swapped-audio control:
+    miccheck rollout RUN OUT --sim TASK --episodes N --seed S                      a simulated task's rig
+                                                                                   (sound-sorting, ...;
+                                                                                   recorders.sim.tasks):
+                                                                                   N per condition
+    miccheck rollout RUN OUT --sim TASK --swap-audio ...                           the swapped-audio control:
                                                                                    each episode hears the same
                                                                                    scene under the other condition
 
@@ -21,10 +23,9 @@ from __future__ import annotations
 import sys
 from importlib.metadata import entry_points
 
-POLICY_GROUP = "miccheck.policies"
-#: The old harness's episode length in the sound-sorting simulator (``--seconds`` default there).
-SOUND_SORTING_SECONDS = 15.0
+from .sim.tasks import task, task_names
 
+POLICY_GROUP = "miccheck.policies"
 
 def register(sub) -> None:
     """Add ``rollout`` to the ``miccheck`` parser."""
@@ -37,9 +38,9 @@ def register(sub) -> None:
     p.add_argument("out", help="dataset folder for the recorded rollouts (created if missing)")
     p.add_argument("--policy", default=None, help=f"the {POLICY_GROUP} entry point to load RUN with "
                    "(default: the first that recognises it)")
-    p.add_argument("--episodes", type=positive(int), default=1, help="episodes (with --sim sound-sorting: per condition)")
+    p.add_argument("--episodes", type=positive(int), default=1, help="episodes (with --sim TASK: per condition)")
     p.add_argument("--seconds", type=positive(float), default=None,
-                   help=f"episode length (default 10; with --sim sound-sorting at most {SOUND_SORTING_SECONDS:g})")
+                   help="episode length (default 10; with --sim TASK the task's limit, 15 for sound-sorting)")
     p.add_argument("--rate", type=positive(float), default=None, help="control rate in Hz (default: the policy's)")
     p.add_argument("--reset-seconds", type=non_negative(float), default=1.0)
     p.add_argument("--condition", default="", help="label stored with each rollout (arm and stand-ins)")
@@ -51,15 +52,15 @@ def register(sub) -> None:
     p.add_argument("--mic-name", default=None, help="microphone the policy listens to (default: the rig's first)")
     p.add_argument("--camera-map", action="append", default=[], metavar="POLICY=RIG",
                    help="feed the rig's camera RIG to the policy's camera POLICY; repeat for more")
-    p.add_argument("--sim", nargs="?", const="standins", choices=("standins", "sound-sorting"), default=None,
+    p.add_argument("--sim", nargs="?", const="standins", choices=("standins", *task_names()), default=None,
                    help="--sim: the pty stand-ins with a looping test video (tests the plumbing, not the policy); "
-                        "--sim sound-sorting: the simulated sound-sorting rig (the policy's closed loop)")
+                        f"--sim TASK ({', '.join(task_names())}): that task's simulated rig (the policy's closed loop)")
     p.add_argument("--swap-audio", action="store_true",
-                   help="with --sim sound-sorting: the swapped-audio control; the microphone hears the same scene "
+                   help="with --sim TASK: the swapped-audio control; the microphone hears the same scene "
                         "under the other condition (labels audio_condition, audio_bin), camera and joints are the "
                         "episode's own")
     p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
-    p.add_argument("--seed", type=int, default=0, help="stand-ins' seed; sound-sorting: scene i has seed (SEED, i)")
+    p.add_argument("--seed", type=int, default=0, help="stand-ins' seed; --sim TASK: scene i has seed (SEED, i)")
     p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
     p.add_argument("--json", action="store_true", help="print the success table as JSON")
     p.add_argument("--quiet", action="store_true", help="no status line and no table")
@@ -98,22 +99,16 @@ def _describe(source) -> dict:
     return source.describe() if hasattr(source, "describe") else {}
 
 
-def sound_sorting_rig():
-    """``recorders.sim.sound_sorting.rig.run_sound_sorting`` (imported when a rollout needs it)."""
-    from .sim.sound_sorting.rig import run_sound_sorting
-
-    return run_sound_sorting
-
-
-def _record_sound_sorting(args, ds, source, rate: float) -> None:
-    """The rig at the policy's control rate, audio rate and image size (what it was trained on)."""
+def _record_sim_task(args, ds, source, rate: float) -> None:
+    """The task's rig at the policy's control rate, audio rate and image size (what it was trained on)."""
     rig = {"control_rate_hz": rate}
     if getattr(source, "audio_rate", None):
         rig["audio_rate"] = int(source.audio_rate)
     if getattr(source, "image_size", None):
         rig["image_size"] = tuple(source.image_size)
-    sound_sorting_rig()(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
-                        max_seconds=args.seconds or SOUND_SORTING_SECONDS, task=getattr(source, "task", "rollout"),
+    module = task(args.sim).rig()
+    module.run_rollouts(ds, source, episodes_per_condition=args.episodes, seed=args.seed,
+                        max_seconds=args.seconds or module.ROLLOUT_SECONDS, task=getattr(source, "task", "rollout"),
                         status=not args.quiet, swap_audio=args.swap_audio, **rig)
 
 
@@ -155,8 +150,8 @@ def cmd_rollout(args) -> int:
     from miccheck_data import Dataset
     from miccheck_data.rollouts import format_table, success_table
 
-    if args.swap_audio and args.sim != "sound-sorting":
-        print("miccheck: error: rollout: --swap-audio: only with --sim sound-sorting (a twin scene needs a simulator)",
+    if args.swap_audio and args.sim not in task_names():
+        print("miccheck: error: rollout: --swap-audio: only with --sim TASK (a twin scene needs a simulator)",
               file=sys.stderr)
         return 2
     try:
@@ -170,9 +165,9 @@ def cmd_rollout(args) -> int:
     ds = Dataset.create(args.out, exist_ok=True)
     before = {e["episode_id"] for e in ds.entries}
     try:
-        if args.sim == "sound-sorting":
-            _record_sound_sorting(args, ds, source, rate)
-            planned = 2 * args.episodes
+        if args.sim in task_names():
+            _record_sim_task(args, ds, source, rate)
+            planned = len(task(args.sim).rig().CONDITIONS) * args.episodes
         else:
             _record_rig(args, ds, source, rate)
             planned = args.episodes

@@ -97,6 +97,6 @@ def pty_bus():
 def sound_sorting_rig():
     """The simulated sound-sorting rig behind ``miccheck rollout --sim sound-sorting`` / ``eval act``
     (``recorders.sim.sound_sorting.rig``). Yields the rig function in use."""
-    import recorders.rollout
+    from recorders.sim.tasks import task
 
-    yield recorders.rollout.sound_sorting_rig()
+    yield task("sound-sorting").rig().run_rollouts

@@ -1,8 +1,8 @@
-"""Closed-loop evaluation of an ACT run in the simulated sound-sorting task, as recorded rollouts.
+"""Closed-loop evaluation of an ACT run in a simulated task (sound-sorting by default), as recorded rollouts.
 
-``evaluate_act_sim`` (behind ``miccheck eval act``) runs the very command a user runs,
+``evaluate_act_sim`` (behind ``miccheck eval act [--sim TASK]``) runs the very command a user runs,
 
-    miccheck rollout RUN OUT/rollouts --policy act --sim sound-sorting --episodes N --seed S
+    miccheck rollout RUN OUT/rollouts --policy act --sim TASK --episodes N --seed S
 
 in this process through the ``miccheck`` dispatcher (so this package never imports ``recorders``): the
 policy drives the simulated rig through the recording session, exactly as it drives the SO-101, and every
@@ -44,17 +44,25 @@ def _summary(run: Path, source, table: dict, seed: int, episodes_per_condition: 
     }
 
 
-def default_out_name(seed: int, swap_audio: bool = False) -> str:
-    """The evaluation folder's name inside the run folder: ``eval_seed<seed>[_swapped_audio]``."""
-    return f"eval_seed{seed}" + ("_swapped_audio" if swap_audio else "")
+def default_out_name(seed: int, swap_audio: bool = False, task: str = "sound-sorting") -> str:
+    """The evaluation folder's name inside the run folder: ``eval_seed<seed>[_swapped_audio]`` for
+    sound-sorting, ``eval_<task>_seed<seed>[...]`` for another task."""
+    prefix = "eval_" if task == "sound-sorting" else f"eval_{task}_"
+    return f"{prefix}seed{seed}" + ("_swapped_audio" if swap_audio else "")
+
+
+def results_name(task: str = "sound-sorting") -> str:
+    """The results file an evaluation writes: ``eval_sound_sorting.json`` for sound-sorting, ``eval_<task>.json``."""
+    return f"eval_{task.replace('-', '_')}.json"
 
 
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
                      out: str | Path | None = None, save_frames: bool = True,
                      temporal_ensemble: float | None = None, n_action_steps: int | None = None,
-                     max_seconds: float | None = None, swap_audio: bool = False) -> dict:
+                     max_seconds: float | None = None, swap_audio: bool = False, task: str = "sound-sorting") -> dict:
     """Record ``episodes_per_condition`` rollouts per condition (scene i: seed ``(seed, i)``, the same scenes
-    under both conditions) into ``out/rollouts`` and write ``out/eval_sound_sorting.json`` (+ a frame strip
+    under every condition) of simulated ``task`` (a ``miccheck rollout --sim`` name) into ``out/rollouts`` and
+    write ``out/eval_<task>.json`` (``results_name``; + a frame strip
     and video of each condition's first rollout, ``rollout_<condition>.png`` / ``.mp4``, made from the
     recorded episode). ``out`` defaults to ``RUN/eval_seed<seed>``; an ``out/rollouts`` that already holds
     episodes is refused (a table must not mix two evaluations).
@@ -87,12 +95,12 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
 
         read_config(run, ACT)
         raise MicCheckError(run, None, "not an ACT run folder")
-    out = Path(out) if out else run / default_out_name(seed, swap_audio)
+    out = Path(out) if out else run / default_out_name(seed, swap_audio, task)
     data = out / "rollouts"
     if Dataset.is_dataset(data) and len(Dataset.open(data)):
         raise MicCheckError(data, None, f"already holds {len(Dataset.open(data))} recorded rollouts: "
                                         "give another --out, or remove it to evaluate again")
-    argv = ["rollout", str(run), str(data), "--policy", "act", "--sim", "sound-sorting",
+    argv = ["rollout", str(run), str(data), "--policy", "act", "--sim", task,
             "--episodes", str(int(episodes_per_condition)), "--seed", str(int(seed)), "--threads", "1", "--quiet"]
     if temporal_ensemble is not None:
         argv += ["--temporal-ensemble", str(temporal_ensemble)]
@@ -108,7 +116,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     table = success_table(data)
     summary = _summary(run, source, table, seed, int(episodes_per_condition), time.perf_counter() - t0, swap_audio)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "eval_sound_sorting.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+    summary["task"] = task
+    (out / results_name(task)).write_text(json.dumps(summary, indent=1, default=str) + "\n")
     if save_frames:
         ds = Dataset.open(data)
         for cond in table["conditions"]:

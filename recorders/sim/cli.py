@@ -1,7 +1,7 @@
 """``miccheck synth``: simulated datasets (the embedded defaults), registered by ``recorders.cli``.
 
     miccheck synth materials OUT [--seed S] [--takes-per-class N] [--seconds S]
-    miccheck synth sound-sorting OUT [--episodes N] [--seed S] [--height H] [--width W]
+    miccheck synth TASK OUT [--episodes N] [--seed S] [--height H] [--width W]    (TASK: recorders.sim.tasks)
 
 Handlers import the simulators only when they run.
 """
@@ -19,18 +19,20 @@ def cmd_synth_materials(args) -> int:
     return 0
 
 
-def cmd_synth_sound_sorting(args) -> int:
-    from .sound_sorting import write_demonstrations
+def cmd_synth_task(args) -> int:
+    from .tasks import task
 
-    summary = write_demonstrations(args.out, episodes=args.episodes, seed=args.seed,
-                                   image_size=(args.height, args.width))
-    print(f"wrote {args.episodes} demonstrations to {args.out}: {summary}")
+    summary = task(args.what).rig().write_demonstrations(args.out, episodes=args.episodes, seed=args.seed,
+                                                         image_size=(args.height, args.width))
+    print(f"wrote {args.episodes} {args.what} demonstrations to {args.out}: {summary}")
     return 0
 
 
 def add_synth_commands(sub) -> None:
-    """Add ``synth materials`` and ``synth sound-sorting`` to the ``miccheck`` parser."""
+    """Add ``synth materials`` and ``synth TASK`` (each simulated task) to the ``miccheck`` parser."""
     from miccheck_data.cli_types import positive
+
+    from .tasks import TASKS
 
     p = sub.add_parser("synth", help="generate simulated datasets (the embedded defaults)")
     ss = p.add_subparsers(dest="what", metavar="WHAT")
@@ -41,10 +43,11 @@ def add_synth_commands(sub) -> None:
     m.add_argument("--takes-per-class", type=positive(int), default=40, help="takes per class, spread over the 4 interactions")
     m.add_argument("--seconds", type=positive(float), default=4.0, help="length of each take")
     m.set_defaults(func=cmd_synth_materials)
-    s = ss.add_parser("sound-sorting", help="scripted demonstrations of the sound-sorting task")
-    s.add_argument("out", type=Path)
-    s.add_argument("--episodes", type=positive(int), default=20)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--height", type=positive(int), default=96)
-    s.add_argument("--width", type=positive(int), default=128)
-    s.set_defaults(func=cmd_synth_sound_sorting)
+    for t in TASKS.values():
+        s = ss.add_parser(t.name, help=f"scripted demonstrations of {t.help}")
+        s.add_argument("out", type=Path)
+        s.add_argument("--episodes", type=positive(int), default=20)
+        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--height", type=positive(int), default=96)
+        s.add_argument("--width", type=positive(int), default=128)
+        s.set_defaults(func=cmd_synth_task)

@@ -116,4 +116,4 @@ def test_eval_act_swap_audio_feeds_the_other_condition(run, tmp_path, sound_sort
 def test_swap_audio_needs_the_sound_sorting_rig(run, tmp_path):
     out = subprocess.run([*CLI, "rollout", str(run), str(tmp_path / "ro"), "--sim", "--swap-audio"],
                          capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2 and "--swap-audio: only with --sim sound-sorting" in out.stderr, out.stderr
+    assert out.returncode == 2 and "--swap-audio: only with --sim TASK" in out.stderr, out.stderr

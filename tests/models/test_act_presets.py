@@ -102,7 +102,7 @@ def test_the_run_folder_carries_the_preset_into_evaluation(tmp_path, sound_sorti
 def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, monkeypatch, sound_sorting_rig):
     import numpy as np
 
-    import recorders.rollout
+    import recorders.sim.sound_sorting.rig as rig_module
     from miccheck_data.features import LogMelConfig
     from miccheck_models.act.config import ACTConfig
     from miccheck_models.act.evaluate import evaluate_act_sim
@@ -120,7 +120,7 @@ def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, mo
         seen.update(kw, audio_s=source.audio_s)
         return sound_sorting_rig(dataset, source, **kw)
 
-    monkeypatch.setattr(recorders.rollout, "sound_sorting_rig", lambda: spy)
+    monkeypatch.setattr(rig_module, "run_rollouts", spy)
     s = evaluate_act_sim(run, episodes_per_condition=1, max_seconds=0.12, save_frames=False)
     assert (seen["control_rate_hz"], seen["audio_rate"], seen["audio_s"]) == (25.0, 16_000, 1.0)
     assert seen["image_size"] == (96, 128) and s["audio_rate"] == 16_000 and seen["max_seconds"] == 0.12

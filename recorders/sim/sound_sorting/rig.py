@@ -52,14 +52,20 @@ from fractions import Fraction
 import numpy as np
 
 from ...session import EpisodePlan, EpisodeResult, RecordingSession
+from .demos import write_demonstrations  # noqa: F401  (``miccheck synth sound-sorting``, recorders.sim.tasks)
 from .env import SoundSortingSim
 from .expert import ScriptedExpert
 from .rig_devices import NS, SimCamera, SimClock, SimFollower, SimMicrophone
 from .world import LABELS_BASE
 
-__all__ = ["ExpertSource", "SoundSortingRig", "record_demonstrations", "run_sound_sorting", "rollout_plans"]
+__all__ = ["ExpertSource", "SoundSortingRig", "record_demonstrations", "run_sound_sorting", "run_rollouts",
+           "rollout_plans"]
 
+# What ``recorders.sim.tasks`` needs of a task's rig module.
 CONDITIONS = ("has_screw", "no_screw")
+BINS = ("left", "right")
+DEMO_SECONDS = 30.0
+ROLLOUT_SECONDS = 15.0  # the old harness's episode length
 NOTES = "simulated; gripper joint in percent (0 closed, 100 open)"
 
 
@@ -267,3 +273,6 @@ def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_sec
     with rig.session(dataset, ExpertSource(rig), status=bool(status) or stream is not None,
                      status_stream=stream) as s:
         return s.record(plans, reset_seconds=0)
+
+
+run_rollouts = run_sound_sorting  # the name every task's rig module gives it (``recorders.sim.tasks``)
