@@ -10,6 +10,12 @@ because where in the spectrum a resonance sits is what tells materials apart.
 The front end (log-Mel + per-bin normalisation fitted on the training split)
 is part of the model, so a saved model classifies raw audio exactly as it was
 trained, from a file or a live stream.
+
+The convolutions run channels-last (NHWC): on a 2-core AVX2 CPU (oneDNN) a paper-recipe epoch
+(960 windows, batch 32) took 0.96 s instead of 1.63 s with one thread, 0.78 s instead of 0.95 s with
+two; NCHW max-pooling alone was a fifth of the step. The layout is internal: inputs, outputs and
+saved weights are the usual NCHW tensors, and the results equal the NCHW network's to float
+rounding (``tests/models/test_melcnn.py``).
 """
 from __future__ import annotations
 
@@ -47,10 +53,12 @@ class MelCNN(nn.Module):
         self.pool = nn.AdaptiveAvgPool2d((config.freq_bands, 1))
         self.dropout = nn.Dropout(config.dropout)
         self.classifier = nn.Linear(c[2] * config.freq_bands, config.n_classes)
+        self.blocks.to(memory_format=torch.channels_last)
 
     def classify_features(self, feats: torch.Tensor) -> torch.Tensor:
         """Normalised log-Mel (B, 1, n_mels, frames) -> logits (B, n_classes)."""
-        x = self.pool(self.blocks(feats)).flatten(1)
+        x = self.blocks(feats.contiguous(memory_format=torch.channels_last))
+        x = self.pool(x).contiguous().flatten(1)
         return self.classifier(self.dropout(x))
 
     def forward(self, waveform: torch.Tensor) -> torch.Tensor:

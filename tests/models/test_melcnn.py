@@ -67,6 +67,42 @@ def test_model_shapes_and_pretrained_round_trip(tmp_path):
     assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules()) == 3
 
 
+def test_channels_last_layout_equals_the_nchw_network():
+    """The convolutions run channels-last inside; logits and gradients equal the plain NCHW network's."""
+    import copy
+
+    torch.manual_seed(0)
+    cfg = MelCNNConfig(class_names=["a", "b", "c"])
+    model = MelCNN(cfg)
+    assert model.blocks[0][0].weight.is_contiguous(memory_format=torch.channels_last)
+    plain = copy.deepcopy(model)
+    plain.blocks.to(memory_format=torch.contiguous_format)
+    feats = torch.randn(5, 1, cfg.features.n_mels, 47)
+
+    def plain_forward(x):  # the network without the layout change: NCHW weights and activations
+        return plain.classifier(plain.dropout(plain.pool(plain.blocks(x)).flatten(1)))
+
+    for train in (False, True):
+        model.train(train), plain.train(train)
+        torch.manual_seed(1)
+        a = model.classify_features(feats)
+        torch.manual_seed(1)
+        b = plain_forward(feats)
+        assert torch.allclose(a, b, atol=1e-5), (train, (a - b).abs().max())
+    a.sum().backward(), b.sum().backward()
+    for (name, p), q in zip(model.named_parameters(), plain.parameters()):
+        assert torch.allclose(p.grad, q.grad, atol=1e-4, rtol=1e-4), name
+    state = model.state_dict()
+    import tempfile
+
+    from safetensors.torch import load_file
+
+    with tempfile.TemporaryDirectory() as d:  # saved weights are the same values, in a plain layout
+        model.save_pretrained(d)
+        for k, t in load_file(f"{d}/model.safetensors").items():
+            assert torch.equal(t, state[k]), k
+
+
 def test_train_eval_classify_end_to_end(tone_dataset, tmp_path):
     run = tmp_path / "run"
     m = train_melcnn(tone_dataset.root, run, train_cfg=TrainConfig(epochs=6, num_workers=0, seed=1), progress=False)
