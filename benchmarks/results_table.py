@@ -117,6 +117,16 @@ def _ci(r: dict) -> str:
     return f"{r['accuracy']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] ({r['correct']}/{r['n']})"
 
 
+def _train_time(r: dict) -> str:
+    """Wall time of the training epochs (``timing`` of bench_melcnn_paper.py), else blank."""
+    t = r.get("timing") or {}
+    if not t.get("train_seconds"):
+        return ""
+    epochs = round(t["train_seconds"] / t["seconds_per_epoch"]) if t.get("seconds_per_epoch") else None
+    return (f"{t['train_seconds'] / 60:.1f} min" + (f" for {epochs} epochs" if epochs else "")
+            + f" ({t['seconds_per_epoch']:.2f} s/epoch, {t.get('threads', '?')} thread(s))")
+
+
 def _melcnn_rows(results: list[dict]) -> list[str]:
     rows = ["## Mel-CNN classification", "",
             "Test-side accuracy pooled over the seeds (each seed draws its own split), 95% Wilson interval; the CNN "
@@ -124,8 +134,8 @@ def _melcnn_rows(results: list[dict]) -> list[str]:
             "linear baseline (logistic regression on per-band log-Mel mean and std) and chance. Balanced accuracy "
             "is the mean over seeds.", "",
             "| result | data | split | seeds | CNN (chosen on val) | CNN last epoch | linear baseline | shipped | "
-            "balanced acc. (shipped) | chance (majority / uniform) | command | commit | date | load avg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "balanced acc. (shipped) | chance (majority / uniform) | training time | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         f = r["figures"]
         ships = ", ".join(f"{k} {v}" for k, v in r["shipped_models"].items() if v)
@@ -133,7 +143,7 @@ def _melcnn_rows(results: list[dict]) -> list[str]:
                     f"{_ci(f['cnn_selected'])} | {_ci(f['cnn_last_epoch'])} | {_ci(f['linear'])} | "
                     f"{_ci(f['shipped'])} ({ships}) | {f['shipped']['balanced_accuracy_mean']:.3f} | "
                     f"{f['chance_majority']['accuracy']:.3f} / {f['chance_uniform']['accuracy']:.3f} | "
-                    f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+                    f"{_train_time(r)} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
     return rows + [""]
 
 
