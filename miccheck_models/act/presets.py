@@ -155,7 +155,16 @@ SOUND_SORTING = dataclasses.replace(
     n_action_steps=40,
 )
 
-PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING)}
+# Simulated material sorting (recorders/sim/material_sorting): sound sorting's recipe, the paper's protocol of
+# 20 demonstrations, 10 per condition (film / paper). The pad slides for 1.2 s and the bin-specific carry
+# starts 0.15-0.3 s after, so the 1 s window in five tokens still holds the slide when the policy chooses.
+MATERIAL_SORTING = dataclasses.replace(
+    SOUND_SORTING,
+    name="material-sorting",
+    summary="simulated material sorting (sound sorting's recipe; 20 demonstrations, 10 film and 10 paper)",
+)
+
+PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING, MATERIAL_SORTING)}
 
 
 def get_preset(preset: str | ACTPreset) -> ACTPreset:
