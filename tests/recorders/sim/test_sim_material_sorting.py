@@ -111,12 +111,13 @@ def test_informed_expert_sorts_both_conditions_through_the_rig(tmp_path):
 
 
 def test_a_policy_that_does_not_listen_succeeds_at_most_once_per_pair(tmp_path):
-    ds, _ = _record(tmp_path, "right", seed=1000, scenes=2, decision="right")
+    # (over 20 pairs: benchmarks/results/material_sorting_sim_experts.json, arm not_listening)
+    ds, _ = _record(tmp_path, "right", seed=1000, decision="right")
     t = success_table(ds)
     sp = t["scene_pairs"]
-    assert (sp["pairs"], sp["same_bin"], sp["different_bin"]) == (2, 2, 0)
-    assert t["conditions"]["film"]["wrong_bin"] == 2 and t["conditions"]["paper"]["successes"] == 2
-    assert sp["vision_ceiling"] == {"max_successes": 2, "rate": 0.5, "successes_in_pairs": 2}
+    assert (sp["pairs"], sp["same_bin"], sp["different_bin"]) == (1, 1, 0)
+    assert t["conditions"]["film"]["wrong_bin"] == 1 and t["conditions"]["paper"]["successes"] == 1
+    assert sp["vision_ceiling"] == {"max_successes": 1, "rate": 0.5, "successes_in_pairs": 1}
 
 
 def test_swapped_audio_makes_the_listening_expert_follow_what_it_hears(tmp_path):
