@@ -13,7 +13,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from miccheck_data import Dataset
 from miccheck_data.rollouts import success_table
