@@ -143,6 +143,7 @@ def test_train_and_rollout_from_the_command_line(tmp_path):
     """The path a user takes: demonstrations (``miccheck synth material-sorting``'s function), a few ACT steps
     (small preset), then ``miccheck rollout --sim material-sorting`` in its own process, one short rollout per
     condition."""
+    from miccheck_data.validate import validate_path
     from miccheck_models.act.train import ACTTrainConfig, train_act
     from recorders.sim.tasks import task
 
@@ -159,3 +160,4 @@ def test_train_and_rollout_from_the_command_line(tmp_path):
     ds = Dataset.open(ro)
     assert {e["labels"]["task"] for e in ds.entries} == {"material_sorting"}
     assert all(e["labels"]["outcome"] == "none" for e in ds.entries)  # 0.3 s: no pad sorted yet
+    assert validate_path(demos) == [] and validate_path(ro) == []
