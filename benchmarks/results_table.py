@@ -227,6 +227,34 @@ def _sim_speed_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _rate(c: dict) -> str:
+    return f"{c['successes']}/{c['episodes']} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}]"
+
+
+def _sim_experts_section(results: list[dict]) -> str:
+    """Scripted controllers in each simulated task (``bench_<task>_sim.py``): what the task lets a listening
+    controller reach, and what a controller that does not listen reaches (the task must be able to fail)."""
+    results = [r for r in results if r.get("kind") == "sim_experts"]
+    if not results:
+        return ""
+    rows = ["## Simulated tasks: scripted controllers", "",
+            "Success per condition (k/n, 95% Wilson interval) of scripted controllers on the same scenes: the "
+            "listening expert (decides from the audio it receives), controllers that do not listen, and the "
+            "swapped-audio control (the microphone hears the same scene under the other condition; \"follows "
+            "audio\" is the share of grasped rollouts that did what the fed audio asks). No learning here: these "
+            "bound what a policy can show in each task.", "",
+            "| result | task | controller | per condition | overall | follows audio | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for arm, a in r["arms"].items():
+            conds = "; ".join(f"{c} {_rate(v)}" for c, v in a["conditions"].items())
+            follow = a.get("swapped_audio")
+            rows.append(f"| `{r['name']}` | {r['task']} | {arm} | {conds} | {_rate(a['overall'])} | "
+                        f"{_rate({'successes': follow['follows_audio'], 'episodes': follow['grasped'], 'ci95': follow['ci95']}) if follow else ''} | "
+                        f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -236,7 +264,7 @@ def render() -> str:
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
-            + _listen_section(results) + _sim_speed_section(results))
+            + _listen_section(results) + _sim_speed_section(results) + _sim_experts_section(results))
 
 
 def main(argv=None) -> int:
