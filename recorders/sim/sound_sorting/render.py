@@ -130,8 +130,8 @@ class SceneRenderer:
     def _c(col: np.ndarray) -> tuple[int, int, int]:
         return (int(col[0]), int(col[1]), int(col[2]))
 
-    def _draw_background(self) -> np.ndarray:
-        """Table and bins: static for the episode, drawn once."""
+    def _draw_table(self) -> np.ndarray:
+        """The room and the table (its front edge and top): a new uint8 (H, W, 3) image."""
         cam, pal, c = self.camera, self.palette, self._c
         img = np.empty((cam.h, cam.w, 3), np.uint8)
         img[:] = c(pal["room"])
@@ -145,6 +145,13 @@ class SceneRenderer:
         # Front edge of the table (its thickness) then the top.
         cv2.fillPoly(img, [fx(np.concatenate([uv_t[[1, 2]], uv_e[[2, 1]]]))], c(pal["table_edge"]), cv2.LINE_AA, _SHIFT)
         cv2.fillPoly(img, [fx(uv_t)], c(pal["table"]), cv2.LINE_AA, _SHIFT)
+        return img
+
+    def _draw_background(self) -> np.ndarray:
+        """Table and bins: static for the episode, drawn once."""
+        cam, pal, c = self.camera, self.palette, self._c
+        img = self._draw_table()
+        fx = cam.fixed
         for bx, by in BIN_CENTRES.values():
             floor = box_pts(bx, by, BIN_SIZE[0], BIN_SIZE[1], 0.0)
             rim = box_pts(bx, by, BIN_SIZE[0], BIN_SIZE[1], BIN_WALL)
@@ -169,8 +176,12 @@ class SceneRenderer:
         n = np.clip(n, -255, 255)
         return np.maximum(n, 0).astype(np.uint8), np.maximum(-n, 0).astype(np.uint8)
 
-    def draw(self, q: np.ndarray, cap: np.ndarray) -> np.ndarray:
+    def draw(self, q: np.ndarray, cap: np.ndarray, extra: Callable | None = None) -> np.ndarray:
         """Draw the arm at joints ``q`` and the cap at ``cap`` (bottom centre) over the background.
+
+        ``extra``: another task's objects, ``extra(img, fk)`` -> list of (depth in m, draw function),
+        painted in depth order with the arm (``fk``: ``forward_kinematics(q)``). A cap below the table
+        (z < -0.1) is not drawn.
 
         All 3-D points go through one projection call (numpy call overhead, not
         pixels, is what costs at 96x128); items are then painted farthest first.
@@ -254,6 +265,8 @@ class SceneRenderer:
         if cap[2] > -0.1:  # a cap that fell off the table is out of sight below its edge
             items.append((cap_depth, draw_cap))
 
+        if extra is not None:
+            items += extra(img, fk)
         for _, draw in sorted(items, key=lambda it: -it[0]):
             draw()
         if self.noise_bank is not None:
