@@ -17,7 +17,9 @@ A rollout is an episode like any other; what this module reads of each one:
 
 Each failure is one of: ``grasp_missed`` (never held the cap), ``wrong_bin`` (held it, then put it in a bin
 that is not the right one: a wrong decision) or ``dropped`` (held it, ended in no bin). Chance is a
-policy that grasps every cap and picks a bin at random: ``1 / len(bins)``.
+policy that grasps every cap and picks a bin at random: ``1 / len(bins)`` (None for a task without bins).
+A task whose failures are not about bins labels each failed episode ``failure`` with its own class (e.g.
+the unplugging task's ``gave_up`` / ``yanked``): the label is used as it is and counted beside the three.
 
 Two controls. **Vision ceiling**: the conditions of a scene pair look and move alike up to the decision,
 so a policy that does not listen (a deterministic function of camera and joints) puts both caps in the
@@ -74,7 +76,8 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     grasped = said == "true" if said in ("true", "false") else "grasp" in kinds
     failure = None
     if success is False:
-        failure = "grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"
+        failure = labels.get("failure") or ("grasp_missed" if not grasped else "wrong_bin" if outcome in bins
+                                            else "dropped")
     condition = labels.get("condition", "")
     audio_condition = labels.get("audio_condition", "") or condition
     return {"audio_condition": audio_condition, "audio_bin": labels.get("audio_bin") or None,
@@ -92,7 +95,9 @@ def _scene_key(scene: str):
 def _counts(rows: list[dict]) -> dict:
     judged = [r for r in rows if r["success"] is not None]
     n, k = len(judged), sum(r["success"] for r in judged)
-    failures = {f: sum(r["failure"] == f for r in rows) for f in ("grasp_missed", "wrong_bin", "dropped")}
+    classes = ("grasp_missed", "wrong_bin", "dropped")
+    classes += tuple(sorted({r["failure"] for r in rows if r["failure"] and r["failure"] not in classes}))
+    failures = {f: sum(r["failure"] == f for r in rows) for f in classes}
     return {"episodes": n, "successes": k, "success_rate": round(k / n, 4) if n else None,
             "ci95": list(wilson(k, n)), **failures, "unjudged": len(rows) - n}
 
@@ -126,7 +131,8 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
 
         {"dataset": str, "episodes": int, "chance": 0.5, "bins": ["left", "right"],
          "conditions": {cond: {"episodes" (judged), "successes", "success_rate" (None: none judged),
-                               "ci95": [lo, hi], "grasp_missed", "wrong_bin", "dropped", "unjudged"}},
+                               "ci95": [lo, hi], "grasp_missed", "wrong_bin", "dropped", "unjudged",
+                               and one count per other class a ``failure`` label names}},
          "overall": {same keys},
          "scene_pairs": {"conditions": [c1, c2, ...], "pairs": int (scenes recorded under every condition),
                          "all": int (pairs right under every condition), "none": int,
@@ -171,7 +177,8 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     only = {c: sum(bool(p[c]["success"]) and not any(p[o]["success"] for o in conditions if o != c) for p in paired)
             for c in conditions}
     table = {
-        "dataset": str(ds.root), "episodes": len(rows), "chance": round(1 / len(bins), 4), "bins": list(bins),
+        "dataset": str(ds.root), "episodes": len(rows), "chance": round(1 / len(bins), 4) if bins else None,
+        "bins": list(bins),
         "conditions": {c: _counts([r for r in rows if r["condition"] == c]) for c in conditions},
         "overall": _counts(rows),
         "scene_pairs": {"conditions": conditions, "pairs": len(paired),
@@ -187,13 +194,19 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     return table
 
 
+_COUNT_KEYS = ("episodes", "successes", "success_rate", "ci95", "grasp_missed", "wrong_bin", "dropped", "unjudged")
+
+
 def format_table(table: dict) -> str:
     """The text form of :func:`success_table`: one line per condition, the overall line, the scene pairs."""
     def line(name: str, c: dict) -> str:
         rate = "  - " if not c["episodes"] else f"{c['success_rate']:.2f}"
+        chance = "  - " if table["chance"] is None else f"{table['chance']:.2f}"
+        others = [f"{f} {c[f]}" for f in c if f not in _COUNT_KEYS and c[f]]
         return (f"  {name:<10s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] {c['successes']:>3d}/{c['episodes']:<3d}"
-                f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {table['chance']:.2f}"
-                + (f"   ({c['unjudged']} not judged)" if c["unjudged"] else ""))
+                f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {chance}"
+                + (f"   ({c['unjudged']} not judged)" if c["unjudged"] else "")
+                + (f"   (other failures: {', '.join(others)})" if others else ""))
 
     out = [f"{table['episodes']} rollouts in {table['dataset']}",
            f"  {'condition':<10s} {'rate':<4s} {'95% Wilson':<12s} {'k/n':>7s} {'missed':>7s} {'wrong bin':>9s} "

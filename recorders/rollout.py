@@ -181,7 +181,8 @@ def cmd_rollout(args) -> int:
           + (f"; the policy chose {calls} actions ({getattr(source, 'mean_step_ms', 0.0):.2f} ms each)"
              if calls is not None else ""), file=sys.stderr)
     if new and not args.quiet:
-        table = success_table(ds, episode_ids=new)
+        kw = {"bins": task(args.sim).rig().BINS} if args.sim in task_names() else {}  # the task's own bins
+        table = success_table(ds, episode_ids=new, **kw)
         if args.json:
             print(json.dumps({**table, "policy": _describe(source)}, indent=1, default=str))
         else:

@@ -11,6 +11,7 @@ and the recording's audio rate.
     small          a CPU-sized ACT for tests and demos
     sound-sorting  the reported simulated sound-sorting table: small with a longer audio window in
                    several tokens, motion oversampling, more steps and part of each chunk executed
+    unplugging     the simulated unplugging task: sound-sorting's recipe with 10 actions executed per chunk
 
 ``miccheck train act --preset NAME``, ``python -m miccheck_models.act.train`` (torchrun) and
 ``benchmarks/bench_act_ablation.py`` all resolve a preset through ``ACTTrainConfig.from_preset``; the
@@ -155,7 +156,18 @@ SOUND_SORTING = dataclasses.replace(
     n_action_steps=40,
 )
 
-PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING)}
+# The simulated unplugging task (recorders/sim/unplugging; the paper's protocol: 20 demonstrations, 10 per
+# condition): sound-sorting's recipe, but a fifth of each chunk executed (0.2 s at 50 Hz): after the release
+# click a policy has 0.83 s (2.5 mm at the demonstrated 3 mm/s) to stop pulling before it yanks, and a whole
+# 0.8 s chunk run open loop would use it all. The 1 s audio window keeps the click in view while it stops.
+UNPLUGGING = dataclasses.replace(
+    SOUND_SORTING,
+    name="unplugging",
+    summary="the simulated unplugging task (sound-sorting's recipe, 10 actions executed per chunk)",
+    n_action_steps=10,
+)
+
+PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING, UNPLUGGING)}
 
 
 def get_preset(preset: str | ACTPreset) -> ACTPreset:
