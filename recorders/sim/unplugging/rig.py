@@ -49,6 +49,13 @@ def other(condition: str) -> str:
 class UnpluggingRig(SoundSortingRig):
     """The sound-sorting rig's devices and clock over :class:`UnpluggingSim` (module docstring)."""
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        # the devices' info, stored in every episode, names this simulator
+        cam, mic = self.cameras[self.camera_name], self.audio[self.mic_name]
+        cam.device_info = lambda: {"source": "UnpluggingSim"}
+        mic.device_info = lambda: {"source": "UnpluggingSim", "blocksize": mic.blocksize}
+
     def begin_episode(self, plan: EpisodePlan, index: int) -> None:
         cond = plan.labels.get("condition")
         if cond not in CONDITIONS:
