@@ -9,6 +9,12 @@ the plug came free, stops, lifts it away and holds it. When to stop is the whole
 * ``mode="fixed"``: stop after ``pull_seconds`` of pulling whatever it hears (an open-loop puller);
 * ``mode="informed"``: stop one step after the plug came free (privileged: reads the simulator).
 
+The threshold was set on scenes (500, 0-19) of both conditions: the largest score while pulling before the
+release was 0.0071 (scrape bursts, room clanks, gear ticks), the smallest in the two steps after it 0.0093;
+``CLICK_THRESHOLD`` lies between. It can be fooled (a loud room clank stops the pull early: gave up; a
+quiet click missed: yank); on scenes (2000, 0-19), never used to set it, it unplugged 40 of 40
+(``benchmarks/bench_unplugging_sim.py``).
+
 Every random choice is drawn in the constructor in a fixed order, so the gesture up to the stop is the same
 under both conditions of a scene and in every mode; only when it stops differs.
 """
