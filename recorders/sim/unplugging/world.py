@@ -21,8 +21,6 @@ from ..sound_sorting.world import (  # noqa: F401  (re-exported: the unplugging 
     JOINT_LIMITS,
     JOINT_NAMES,
     MAX_SPEED,
-    TABLE_X,
-    TABLE_Y,
     forward_kinematics,
     inverse_kinematics,
 )
