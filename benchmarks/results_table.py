@@ -246,7 +246,10 @@ def _sim_experts_section(results: list[dict]) -> str:
             "| result | task | controller | per condition | overall | follows audio | command | commit | date | load avg |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
-        for arm, a in r["arms"].items():
+        arms = dict(r["arms"])
+        for value, a in (r.get("fixed_grid") or {}).items():  # open-loop controllers over a grid of settings
+            arms[f"fixed {value} s (no listening)"] = a
+        for arm, a in arms.items():
             conds = "; ".join(f"{c} {_rate(v)}" for c, v in a["conditions"].items())
             follow = a.get("swapped_audio")
             rows.append(f"| `{r['name']}` | {r['task']} | {arm} | {conds} | {_rate(a['overall'])} | "
