@@ -62,8 +62,8 @@ def register(sub) -> None:
     p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="stand-ins' seed; --sim TASK: scene i has seed (SEED, i)")
     p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
-    p.add_argument("--json", action="store_true", help="print the success table as JSON")
-    p.add_argument("--quiet", action="store_true", help="no status line and no table")
+    p.add_argument("--json", action="store_true", help="print the success table as JSON (also with --quiet)")
+    p.add_argument("--quiet", action="store_true", help="no status line and no text table")
     p.set_defaults(func=cmd_rollout)
 
 
@@ -180,7 +180,7 @@ def cmd_rollout(args) -> int:
     print(f"recorded {len(new)} rollout(s) into {args.out}"
           + (f"; the policy chose {calls} actions ({getattr(source, 'mean_step_ms', 0.0):.2f} ms each)"
              if calls is not None else ""), file=sys.stderr)
-    if new and not args.quiet:
+    if new and (args.json or not args.quiet):
         kw = {"bins": task(args.sim).rig().BINS} if args.sim in task_names() else {}  # the task's own bins
         table = success_table(ds, episode_ids=new, **kw)
         if args.json:

@@ -12,6 +12,8 @@ dataset (``miccheck_data.rollouts``), so a failed rollout can be opened like any
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import time
 from pathlib import Path
@@ -85,7 +87,6 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     from miccheck_data import Dataset
     from miccheck_data.cli import main as miccheck
     from miccheck_data.pictures import episode_frame_strip, episode_video
-    from miccheck_data.rollouts import success_table
 
     t0 = time.perf_counter()
     run = Path(run)
@@ -101,7 +102,7 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         raise MicCheckError(data, None, f"already holds {len(Dataset.open(data))} recorded rollouts: "
                                         "give another --out, or remove it to evaluate again")
     argv = ["rollout", str(run), str(data), "--policy", "act", "--sim", task,
-            "--episodes", str(int(episodes_per_condition)), "--seed", str(int(seed)), "--threads", "1", "--quiet"]
+            "--episodes", str(int(episodes_per_condition)), "--seed", str(int(seed)), "--threads", "1", "--quiet", "--json"]
     if temporal_ensemble is not None:
         argv += ["--temporal-ensemble", str(temporal_ensemble)]
     elif n_action_steps is not None:
@@ -110,10 +111,13 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         argv += ["--seconds", str(float(max_seconds))]
     if swap_audio:
         argv.append("--swap-audio")
-    code = miccheck(argv)
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):  # the table, as JSON, with the task's own bins
+        code = miccheck(argv)
     if code != 0:
         raise MicCheckError(data, None, f"recording the rollouts failed (`miccheck {' '.join(argv)}` exited {code})")
-    table = success_table(data)
+    table = json.loads(printed.getvalue())
+    table.pop("policy", None)
     summary = _summary(run, source, table, seed, int(episodes_per_condition), time.perf_counter() - t0, swap_audio)
     out.mkdir(parents=True, exist_ok=True)
     summary["task"] = task
