@@ -132,16 +132,18 @@ def test_swapped_audio_makes_the_listening_expert_stop_at_the_other_sockets_rele
     assert out["swap_audio"] and out["fed_hold_n"] < out["hold_n"] and out["twin_diverged_step"] is not None
 
 
-def test_cli_synth_train_and_rollout(tmp_path):
+def test_train_and_rollout_from_the_command_line(tmp_path):
+    """Demonstrations (``miccheck synth unplugging``'s function), two ACT steps (small preset) in this process,
+    then ``miccheck rollout --sim unplugging`` in its own, as a user runs it."""
     pytest.importorskip("torch")
+    from miccheck_models.act.train import ACTTrainConfig, train_act
+    from recorders.sim.tasks import task
+
     demos, run, ro = tmp_path / "demos", tmp_path / "run", tmp_path / "ro"
-    r = subprocess.run([*CLI, "synth", "unplugging", str(demos), "--episodes", "2", "--height", "24", "--width", "32"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr[-2000:]
+    task("unplugging").rig().write_demonstrations(demos, episodes=2, seed=0, image_size=(24, 32))
     assert [e["labels"]["condition"] for e in Dataset.open(demos).select()] == ["tight", "loose"]
-    r = subprocess.run([*CLI, "train", "act", "--dataset", str(demos), "--out", str(run), "--preset", "small",
-                        "--steps", "2", "--batch-size", "2", "--workers", "0"], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
+    train_act(demos, run, ACTTrainConfig(preset="small", steps=2, batch_size=2, num_workers=0, log_every=1,
+                                         cache_in_memory=False), progress=False)
     r = subprocess.run([*CLI, "rollout", str(run), str(ro), "--policy", "act", "--sim", "unplugging", "--episodes", "1",
                         "--seconds", "0.5", "--threads", "1"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
