@@ -9,7 +9,9 @@ A rollout is an episode like any other; what this module reads of each one:
 * the episode's ``success`` attribute (the cap rests in the bin its condition asks for; an episode without
   one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
 * label ``grasped`` (``true`` / ``false``), else whether there is a ``grasp`` event (the jaws closed on
-  the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``.
+  the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``;
+* label ``failure`` (optional): a failed episode's kind as the task names it (pick-and-pour: ``crushed``,
+  ``slipped``, ``spilled``, ...); counted beside the three below, and printed after them.
 
 * labels ``audio_condition`` (the condition of the audio the policy was fed; default ``condition``) and
   ``audio_bin`` (the bin that audio asks for): an episode whose ``audio_condition`` differs from its
@@ -39,6 +41,8 @@ __all__ = ["BINS", "wilson", "episode_outcome", "follows_audio", "success_table"
 
 #: Outcomes that are a decision (a bin); any other outcome is a cap that ended in no bin.
 BINS = ("left", "right")
+#: The failure kinds every table counts; a ``failure`` label may add a task's own (counted after these).
+FAILURES = ("grasp_missed", "wrong_bin", "dropped")
 NO_SCENE = ""
 
 
@@ -73,8 +77,9 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     said = labels.get("grasped", "")
     grasped = said == "true" if said in ("true", "false") else "grasp" in kinds
     failure = None
-    if success is False:
-        failure = "grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"
+    if success is False:  # a task that knows better says why in its ``failure`` label (e.g. crushed, slipped)
+        failure = (labels.get("failure") or
+                   ("grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"))
     condition = labels.get("condition", "")
     audio_condition = labels.get("audio_condition", "") or condition
     return {"audio_condition": audio_condition, "audio_bin": labels.get("audio_bin") or None,
@@ -92,7 +97,9 @@ def _scene_key(scene: str):
 def _counts(rows: list[dict]) -> dict:
     judged = [r for r in rows if r["success"] is not None]
     n, k = len(judged), sum(r["success"] for r in judged)
-    failures = {f: sum(r["failure"] == f for r in rows) for f in ("grasp_missed", "wrong_bin", "dropped")}
+    failures = {f: sum(r["failure"] == f for r in rows) for f in FAILURES}
+    for f in sorted({r["failure"] for r in rows} - {None, *FAILURES}):  # a task's own kinds (``failure`` label)
+        failures[f] = sum(r["failure"] == f for r in rows)
     return {"episodes": n, "successes": k, "success_rate": round(k / n, 4) if n else None,
             "ci95": list(wilson(k, n)), **failures, "unjudged": len(rows) - n}
 
@@ -187,13 +194,17 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     return table
 
 
+_COUNT_KEYS = {"episodes", "successes", "success_rate", "ci95", "unjudged", *FAILURES}
+
+
 def format_table(table: dict) -> str:
     """The text form of :func:`success_table`: one line per condition, the overall line, the scene pairs."""
     def line(name: str, c: dict) -> str:
         rate = "  - " if not c["episodes"] else f"{c['success_rate']:.2f}"
         return (f"  {name:<10s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] {c['successes']:>3d}/{c['episodes']:<3d}"
                 f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {table['chance']:.2f}"
-                + (f"   ({c['unjudged']} not judged)" if c["unjudged"] else ""))
+                + (f"   ({c['unjudged']} not judged)" if c["unjudged"] else "")
+                + "".join(f"  {k} {c[k]}" for k in c if k not in _COUNT_KEYS and c[k]))
 
     out = [f"{table['episodes']} rollouts in {table['dataset']}",
            f"  {'condition':<10s} {'rate':<4s} {'95% Wilson':<12s} {'k/n':>7s} {'missed':>7s} {'wrong bin':>9s} "

@@ -11,6 +11,7 @@ and the recording's audio rate.
     small          a CPU-sized ACT for tests and demos
     sound-sorting  the reported simulated sound-sorting table: small with a longer audio window in
                    several tokens, motion oversampling, more steps and part of each chunk executed
+    pick-and-pour  simulated pick-and-pour: sound-sorting's view, 0.2 s of each chunk executed
 
 ``miccheck train act --preset NAME``, ``python -m miccheck_models.act.train`` (torchrun) and
 ``benchmarks/bench_act_ablation.py`` all resolve a preset through ``ACTTrainConfig.from_preset``; the
@@ -155,7 +156,19 @@ SOUND_SORTING = dataclasses.replace(
     n_action_steps=40,
 )
 
-PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING)}
+# Simulated pick-and-pour (recorders/sim/pick_and_pour; the paper's protocol: 20 demonstrations, 10 soft and
+# 10 stiff caps): sound-sorting's view, but short execution horizons (0.2 s), since the policy has to stop
+# closing when the press noise says the grip is firm, within a 0.3-0.6 s window; frames sampled uniformly
+# (the closing is slow, the motion oversampling would draw it rarely). Not yet measured.
+PICK_AND_POUR = dataclasses.replace(
+    SOUND_SORTING,
+    name="pick-and-pour",
+    summary="simulated pick-and-pour (sound-sorting's view, 0.2 s of each chunk executed, uniform frames)",
+    oversample_motion=0.0,
+    n_action_steps=10,
+)
+
+PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING, PICK_AND_POUR)}
 
 
 def get_preset(preset: str | ACTPreset) -> ACTPreset:

@@ -40,6 +40,7 @@ class SimTask:
 TASKS: dict[str, SimTask] = {t.name: t for t in (
     SimTask("sound-sorting", "sound_sorting",
             "the paper's task (ii): pick a cap, shake it, left bin if it rattles (a screw inside), right bin if not"),
+    SimTask("pick-and-pour", "pick_and_pour", "the paper's task (i): pick a deformable cap, pour the screw inside into a container"),
 )}
 
 

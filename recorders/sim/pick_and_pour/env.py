@@ -100,6 +100,7 @@ class PickAndPourSim(SoundSortingSim):
         self._crept: set[str] = set()
         self.dropped_in: str | None = None       # phase of the slip that dropped the cap
         self.crush_mode: str | None = None
+        self.max_closing = None                  # deepest setpoint past the cap's diameter while touching (mm)
         self.peak_tilt = 0.0
         self.screw_state = "in_cap"              # "in_cap" | "falling" | "landed"
         self.screw_pos, self.screw_vel = None, np.zeros(3)
@@ -153,6 +154,8 @@ class PickAndPourSim(SoundSortingSim):
                 self._emit(t_end, "release")
                 self.q[5] = width_to_pct(w_set)
                 return
+            closing = d - w_set
+            self.max_closing = closing if self.max_closing is None else max(self.max_closing, closing)
             w, f = jaw_width(props, w_set)
             mode = crushed(props, w, f)
             if mode is not None:
@@ -345,6 +348,7 @@ class PickAndPourSim(SoundSortingSim):
         """JSON-able: outcome, failure, success, the grasp at lift-off, slips per phase, peak tilt, the cap."""
         return {"outcome": self.outcome() or "none", "failure": self.failure(), "success": self.success(),
                 "grasped": self.grasp_count > 0, "grasp": self.grasp, "slips": dict(self.slips),
+                "max_closing_mm": None if self.max_closing is None else round(self.max_closing, 3),
                 "dropped_in": self.dropped_in, "crush": self.crush_mode, "peak_tilt_deg": round(self.peak_tilt, 2),
                 "screw_in": self.screw_in, "cap_landed_in": self.landed_in, "steps": self.k,
                 "impacts": int(self.n_impacts), "cap": self.props.to_dict()}
