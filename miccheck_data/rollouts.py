@@ -150,8 +150,10 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
               "ci95", "by_condition": {cond: same keys}},
          "details": [episode_outcome(...) rows, ordered by condition, then scene]}
 
-    Conditions appear in the order first recorded. ``ci95`` is the Wilson interval. Scene pairs pair
-    episodes of one scene with the same audio treatment (swapped with swapped, plain with plain).
+    ``bins`` empty (a task with no bin decision, e.g. pick-and-pour): ``chance`` is None and the scene pairs
+    have no ``same_bin`` / ``different_bin`` / ``vision_ceiling``. Conditions appear in the order first
+    recorded. ``ci95`` is the Wilson interval. Scene pairs pair episodes of one scene with the same audio
+    treatment (swapped with swapped, plain with plain).
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     wanted = None if episode_ids is None else set(episode_ids)
@@ -178,13 +180,14 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
     only = {c: sum(bool(p[c]["success"]) and not any(p[o]["success"] for o in conditions if o != c) for p in paired)
             for c in conditions}
     table = {
-        "dataset": str(ds.root), "episodes": len(rows), "chance": round(1 / len(bins), 4), "bins": list(bins),
+        "dataset": str(ds.root), "episodes": len(rows), "chance": round(1 / len(bins), 4) if bins else None,
+        "bins": list(bins),
         "conditions": {c: _counts([r for r in rows if r["condition"] == c]) for c in conditions},
         "overall": _counts(rows),
         "scene_pairs": {"conditions": conditions, "pairs": len(paired),
                         "all": sum(all(p[c]["success"] for c in conditions) for p in paired),
                         "none": sum(not any(p[c]["success"] for c in conditions) for p in paired),
-                        "only": only, **_pairs(paired, conditions, bins), "scenes": scenes},
+                        "only": only, **(_pairs(paired, conditions, bins) if bins else {}), "scenes": scenes},
     }
     swapped = [r for r in rows if r["swapped"]]
     if swapped:
@@ -199,10 +202,12 @@ _COUNT_KEYS = {"episodes", "successes", "success_rate", "ci95", "unjudged", *FAI
 
 def format_table(table: dict) -> str:
     """The text form of :func:`success_table`: one line per condition, the overall line, the scene pairs."""
+    chance = "  - " if table["chance"] is None else f"{table['chance']:.2f}"
+
     def line(name: str, c: dict) -> str:
         rate = "  - " if not c["episodes"] else f"{c['success_rate']:.2f}"
         return (f"  {name:<10s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] {c['successes']:>3d}/{c['episodes']:<3d}"
-                f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {table['chance']:.2f}"
+                f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {chance}"
                 + (f"   ({c['unjudged']} not judged)" if c["unjudged"] else "")
                 + "".join(f"  {k} {c[k]}" for k in c if k not in _COUNT_KEYS and c[k]))
 
