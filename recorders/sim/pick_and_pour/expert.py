@@ -28,7 +28,7 @@ import numpy as np
 from ..sound_sorting.expert import min_jerk
 from ..sound_sorting.world import BIN_CENTRES, CAP_HEIGHT, HOME_POSE, inverse_kinematics
 from .pad_sounds import PRESS_BAND_HZ
-from .world import CAP_DIAMETER_MM, TARGET, pct_to_width, width_to_pct
+from .world import CAP_DIAMETER_MM, TARGET, width_to_pct
 
 PRECLOSE_MM = CAP_DIAMETER_MM[1] + 3.0   # the fast close stops this wide: no cap is touched yet
 MIN_WIDTH_MM = 18.0                      # a closing that hears nothing stops here
@@ -194,4 +194,4 @@ def run_expert(sim, rng=None, *, render: bool = False, max_steps: int = 2000, **
             "images": images, "expert": expert}
 
 
-__all__ = ["PourExpert", "run_expert", "firm_contact_level", "pct_to_width"]
+__all__ = ["PourExpert", "run_expert", "firm_contact_level"]

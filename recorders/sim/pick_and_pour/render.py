@@ -39,7 +39,7 @@ class PourRenderer(SceneRenderer):
             if ground > -0.1:  # its shadow, offset with height like the sound-sorting ones
                 hgt = max(centre[2] - CAP_HEIGHT / 2 - ground, 0.0)
                 spot = np.array([centre[0] + self.light[0] * hgt, centre[1] + self.light[1] * hgt, ground + 1e-4])
-                uv, _ = cam.project(_rim(spot, np.array([0.0, 0.0, 1.0])) * [1, 1, 1])
+                uv, _ = cam.project(_rim(spot, np.array([0.0, 0.0, 1.0])))
                 mask = np.zeros(img.shape[:2], np.uint8)
                 cv2.fillConvexPoly(mask, cam.fixed(uv), 255, cv2.LINE_AA, _SHIFT)
                 img[:] = (img * (1.0 - 0.45 / 255.0 * mask[..., None])).astype(np.uint8)

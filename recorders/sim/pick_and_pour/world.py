@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..sound_sorting.world import BIN_CENTRES, CAP_HEIGHT, CAP_RADIUS, JAW_MAX_SPACING  # noqa: F401
+from ..sound_sorting.world import JAW_MAX_SPACING
 
 CONDITIONS = ("soft", "stiff")
 

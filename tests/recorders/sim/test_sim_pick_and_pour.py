@@ -9,7 +9,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from miccheck_data import Dataset
 from miccheck_data.rollouts import success_table
@@ -53,7 +52,7 @@ def test_conditions_look_and_sound_the_same_until_the_jaws_touch():
     soft, stiff = episode((11, 3), "soft", steps=260), episode((11, 3), "stiff", steps=260)
     touch = [e for e in soft[3] if e["kind"] == "grasp"]
     assert touch and [e["time_ns"] for e in stiff[3] if e["kind"] == "grasp"] == [touch[0]["time_ns"]]
-    k = next(i for i, t in enumerate(range(len(soft[4]))) if soft[0].time_at_step(i + 1) >= touch[0]["time_ns"])
+    k = next(i for i in range(len(soft[4])) if soft[0].time_at_step(i + 1) >= touch[0]["time_ns"])  # the touch step
     assert k > 50
     for i in range(k + 1):  # images 0..k: up to the step before the touch
         np.testing.assert_array_equal(soft[1][i], stiff[1][i])
@@ -115,8 +114,9 @@ def test_rig_labels_the_grasp_and_the_swapped_twin(tmp_path):
     ep = Dataset.open(ds.root).reader(0)
     [out] = [e.data for e in ep.events() if e.kind == "sim_outcome"]
     assert out["swap_audio"] and out["twin_diverged_step"] is not None  # the twin's cap is another cap
-    t = success_table(ds.root)
+    t = success_table(ds.root, bins=())  # no bin decision: no chance, no bin ceiling
     assert t["episodes"] == 2 and set(t["conditions"]) == set(CONDITIONS)
+    assert t["chance"] is None and "vision_ceiling" not in t["scene_pairs"]
     fails = [r for r in t["details"] if r["success"] is False]
     assert all(r["failure"] == ep_lab for r, ep_lab in zip(fails, [x.labels["failure"] for x in results if not x.success]))
 
