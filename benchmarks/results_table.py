@@ -217,6 +217,37 @@ def _sim_speed_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _pour_experts_section(results: list[dict]) -> str:
+    """Scripted pick-and-pour arms (benchmarks/bench_pick_and_pour_sim.py): listening vs the best fixed grasp."""
+    results = [r for r in results if r.get("kind") == "pick_and_pour_experts"]
+    if not results:
+        return ""
+    rows = ["## Simulated pick-and-pour: scripted grasps", "",
+            "The same gesture on the same scenes, soft and stiff caps; only the closing differs: *listening* stops "
+            "when the pad's press noise says the grip is firm, *fixed* closes to one jaw setpoint for every cap "
+            "(what vision alone can do; the setpoint chosen on other scenes). 95% Wilson intervals; closing is the "
+            "median setpoint past the cap's diameter (mm); slips and crushes counted over the arm's episodes.", "",
+            "| arm | scenes (seed) | soft | stiff | overall | closing mm soft / stiff | slips (drops) | crushes | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for arm, t in r["arms"].items():
+            def cell(c):
+                return f"{c['success_rate']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] ({c['successes']}/{c['episodes']})"
+            def closing(t, c):
+                return f"{t['conditions'][c]['max_closing_mm'].get('median', float('nan')):.2f}"
+            o = t["overall"]
+            slips = sum(v["slips"] for v in o["slips"].values())
+            drops = sum(v["drops"] for v in o["slips"].values())
+            rows.append(f"| {arm} | {r['scenes']} ({r['seeds']['test_scenes']}) | {cell(t['conditions']['soft'])} | "
+                        f"{cell(t['conditions']['stiff'])} | {cell(o)} | {closing(t, 'soft')} / {closing(t, 'stiff')} | "
+                        f"{slips} ({drops}) | {sum(o['crushes'].values())} | `{r['command']}` | {r['commit'][:7]} | "
+                        f"{r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+        b = r["fixed_sweep"]["best_on_test"]
+        rows += ["", f"Best fixed setpoint on the test scenes themselves (an upper bound for any fixed grasp there): "
+                     f"{b['rate']:.2f} [{b['ci95'][0]:.2f}, {b['ci95'][1]:.2f}] at {', '.join(f'{w:g}' for w in b['widths_mm'])} mm."]
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -226,7 +257,7 @@ def render() -> str:
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
-            + _listen_section(results) + _sim_speed_section(results))
+            + _listen_section(results) + _sim_speed_section(results) + _pour_experts_section(results))
 
 
 def main(argv=None) -> int:

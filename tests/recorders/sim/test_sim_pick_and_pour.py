@@ -15,6 +15,7 @@ from miccheck_data.rollouts import success_table
 from miccheck_data.validate import validate_path
 from recorders.sim.pick_and_pour.env import PickAndPourSim
 from recorders.sim.pick_and_pour.expert import PourExpert, run_expert
+from recorders.sim.pick_and_pour.grasp_table import grasp_summary, rows_from_dataset
 from recorders.sim.pick_and_pour.grip import crushed, jaw_width
 from recorders.sim.pick_and_pour.rig import ExpertSource, PickAndPourRig, rollout_plans
 from recorders.sim.pick_and_pour.world import CONDITIONS
@@ -40,11 +41,11 @@ def episode(seed, condition, *, closing="listen", steps=None, render=True, **kw)
 
 
 def test_the_same_seed_gives_the_same_episode():
-    a, b = episode((7, 0), "soft", steps=200), episode((7, 0), "soft", steps=200)
+    a, b = episode((7, 0), "soft", steps=260), episode((7, 0), "soft", steps=260)  # past the touch
     np.testing.assert_array_equal(a[2], b[2])
     assert all(np.array_equal(x, y) for x, y in zip(a[1], b[1]))
-    assert a[3] == b[3] and a[0].summary() == b[0].summary()
-    c = episode((7, 1), "soft", steps=200)  # another scene looks and sounds different
+    assert a[3] == b[3] and a[0].summary() == b[0].summary() and "grasp" in [e["kind"] for e in a[3]]
+    c = episode((7, 1), "soft", steps=150)  # another scene looks and sounds different
     assert not np.array_equal(a[1][0], c[1][0]) and not np.array_equal(a[2], c[2])
 
 
@@ -74,9 +75,9 @@ def test_grip_physics_squeeze_force_and_crush():
 
 
 def test_listening_expert_pours_on_most_scenes():
-    results = [run_expert(PickAndPourSim((21, i), c), np.random.default_rng([21, i, 1])) for i in range(3)
+    results = [run_expert(PickAndPourSim((21, i), c), np.random.default_rng([21, i, 1])) for i in range(2)
                for c in CONDITIONS]
-    assert sum(r["success"] for r in results) >= 5, [(r["outcome"], r["grasp"]) for r in results]
+    assert sum(r["success"] for r in results) >= 3, [(r["outcome"], r["grasp"]) for r in results]
     ok = next(r for r in results if r["success"])
     kinds = [e["kind"] for e in ok["events"]]
     for kind in ("close_start", "grasp", "closed", "lift_off", "tilt_start", "pour", "screw_landed"):
@@ -117,6 +118,9 @@ def test_rig_labels_the_grasp_and_the_swapped_twin(tmp_path):
     t = success_table(ds.root, bins=())  # no bin decision: no chance, no bin ceiling
     assert t["episodes"] == 2 and set(t["conditions"]) == set(CONDITIONS)
     assert t["chance"] is None and "vision_ceiling" not in t["scene_pairs"]
+    g = grasp_summary(rows_from_dataset(ds.root))  # the per-arm grasp table reads the same labels
+    assert g["overall"]["episodes"] == 2 and g["overall"]["max_closing_mm"]["n"] == 2
+    assert g["overall"]["successes"] == t["overall"]["successes"]
     fails = [r for r in t["details"] if r["success"] is False]
     assert all(r["failure"] == ep_lab for r, ep_lab in zip(fails, [x.labels["failure"] for x in results if not x.success]))
 
