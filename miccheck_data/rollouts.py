@@ -147,7 +147,7 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
          "swapped_audio" (only when some episodes were fed the other condition's audio):
              {"episodes", "grasped", "follows_audio" (grasped, in the bin the fed audio asks for),
               "against_audio" (grasped, in the other bin), "no_bin", "follow_rate" (of grasped),
-              "ci95", "by_condition": {cond: same keys}},
+              "ci95", "by_condition": {cond: same keys}} (without bins only {"episodes"}),
          "details": [episode_outcome(...) rows, ordered by condition, then scene]}
 
     ``bins`` empty (a task with no bin decision, e.g. pick-and-pour): ``chance`` is None and the scene pairs
@@ -190,9 +190,11 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
                         "only": only, **(_pairs(paired, conditions, bins) if bins else {}), "scenes": scenes},
     }
     swapped = [r for r in rows if r["swapped"]]
-    if swapped:
+    if swapped and bins:
         table["swapped_audio"] = {**follows_audio(swapped, bins), "by_condition": {
             c: follows_audio([r for r in swapped if r["condition"] == c], bins) for c in conditions}}
+    elif swapped:  # no bin to follow: the control is the success rate itself (``conditions``)
+        table["swapped_audio"] = {"episodes": len(swapped)}
     table["details"] = rows
     return table
 
@@ -226,7 +228,9 @@ def format_table(table: dict) -> str:
                        f"does not listen succeeds at most once per pair ({sp['vision_ceiling']['max_successes']} "
                        f"of {sp['pairs'] * len(sp['conditions'])})")
     f = table.get("swapped_audio")
-    if f:
+    if f and "follow_rate" not in f:
+        out.append(f"  swapped audio: {f['episodes']} rollouts fed the other condition's audio")
+    elif f:
         rate = "-" if f["follow_rate"] is None else f"{f['follow_rate']:.2f}"
         out.append(f"  swapped audio: {f['episodes']} rollouts fed the other condition's audio; of {f['grasped']} "
                    f"grasped, {f['follows_audio']} went to the audio's bin ({rate} [{f['ci95'][0]:.2f}, "
