@@ -10,6 +10,8 @@ A rollout is an episode like any other; what this module reads of each one:
   one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
 * label ``grasped`` (``true`` / ``false``), else whether there is a ``grasp`` event (the jaws closed on
   the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``;
+* label ``bins`` (optional): the outcomes that are a decision, comma-separated, or ``none`` (a task without
+  a bin decision: no chance, no bin ceiling); without it ``BINS``;
 * label ``failure`` (optional): a failed episode's kind as the task names it (pick-and-pour: ``crushed``,
   ``slipped``, ``spilled``, ...); counted beside the three below, and printed after them.
 
@@ -37,7 +39,7 @@ import math
 from .dataset import Dataset
 from .reader import EpisodeReader
 
-__all__ = ["BINS", "wilson", "episode_outcome", "follows_audio", "success_table", "format_table"]
+__all__ = ["BINS", "wilson", "episode_bins", "episode_outcome", "follows_audio", "success_table", "format_table"]
 
 #: Outcomes that are a decision (a bin); any other outcome is a cap that ended in no bin.
 BINS = ("left", "right")
@@ -127,7 +129,16 @@ def _pairs(paired: list[dict], conditions: list[str], bins) -> dict:
                                "successes_in_pairs": sum(bool(p[c]["success"]) for p in paired for c in conditions)}}
 
 
-def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
+def episode_bins(ep: EpisodeReader, default=BINS) -> tuple[str, ...]:
+    """The outcomes that are a decision for this episode: its ``bins`` label when it has one (comma-separated;
+    ``none``: a task without a bin decision, e.g. pick-and-pour), else ``default``."""
+    said = ep.labels.get("bins", "")
+    if not said:
+        return tuple(default)
+    return () if said == "none" else tuple(b for b in said.split(",") if b)
+
+
+def success_table(dataset, *, episode_ids=None, bins=None) -> dict:
     """The success table of the rollouts in ``dataset`` (a folder or a :class:`Dataset`), optionally only
     the episodes ``episode_ids``. JSON-able::
 
@@ -150,19 +161,24 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
               "ci95", "by_condition": {cond: same keys}} (without bins only {"episodes"}),
          "details": [episode_outcome(...) rows, ordered by condition, then scene]}
 
-    ``bins`` empty (a task with no bin decision, e.g. pick-and-pour): ``chance`` is None and the scene pairs
-    have no ``same_bin`` / ``different_bin`` / ``vision_ceiling``. Conditions appear in the order first
-    recorded. ``ci95`` is the Wilson interval. Scene pairs pair episodes of one scene with the same audio
+    ``bins``: the outcomes that are a decision; None: the episodes' ``bins`` label (``episode_bins``), the
+    default ``BINS`` without one. Empty (a task with no bin decision, e.g. pick-and-pour's ``bins=none``):
+    ``chance`` is None and the scene pairs have no ``same_bin`` / ``different_bin`` / ``vision_ceiling``.
+    Conditions appear in the order first recorded. ``ci95`` is the Wilson interval. Scene pairs pair episodes of one scene with the same audio
     treatment (swapped with swapped, plain with plain).
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     wanted = None if episode_ids is None else set(episode_ids)
-    rows = []
+    rows, said = [], set()
     for entry in ds.entries:
         if wanted is not None and entry["episode_id"] not in wanted:
             continue
         with EpisodeReader(ds.episode_path(entry)) as ep:
-            rows.append(episode_outcome(ep, bins=bins))
+            own = tuple(bins) if bins is not None else episode_bins(ep)
+            said.add(own)
+            rows.append(episode_outcome(ep, bins=own))
+    if bins is None:  # the episodes' own (their ``bins`` label), when they agree
+        bins = said.pop() if len(said) == 1 else BINS
     conditions = list(dict.fromkeys(r["condition"] for r in rows))
     rows.sort(key=lambda r: (conditions.index(r["condition"]), _scene_key(r["scene"])))
     by_scene: dict[tuple, dict[str, dict]] = {}

@@ -148,7 +148,7 @@ def cmd_rollout(args) -> int:
     import json
 
     from miccheck_data import Dataset
-    from miccheck_data.rollouts import BINS, format_table, success_table
+    from miccheck_data.rollouts import format_table, success_table
 
     if args.swap_audio and args.sim not in task_names():
         print("miccheck: error: rollout: --swap-audio: only with --sim TASK (a twin scene needs a simulator)",
@@ -181,8 +181,7 @@ def cmd_rollout(args) -> int:
           + (f"; the policy chose {calls} actions ({getattr(source, 'mean_step_ms', 0.0):.2f} ms each)"
              if calls is not None else ""), file=sys.stderr)
     if new and not args.quiet:
-        bins = task(args.sim).rig().BINS if args.sim in task_names() else BINS  # pick-and-pour: no bins
-        table = success_table(ds, episode_ids=new, bins=bins)
+        table = success_table(ds, episode_ids=new)
         if args.json:
             print(json.dumps({**table, "policy": _describe(source)}, indent=1, default=str))
         else:

@@ -9,7 +9,7 @@ simulator, so :class:`~recorders.session.RecordingSession` drives it unchanged:
   the air: ``stop_on_outcome``); ``pop_events`` passes on the simulator's events (grasp, lift_off, slip,
   crush, pour, screw_landed, cap_landed, release, rattle_impact);
 * ``end_episode`` stores ``success`` (the screw in the target container, the cap still held) and the labels
-  ``outcome`` (poured, spilled, slipped, crushed or none), ``failure`` (None on success, else grasp_missed,
+  ``bins`` (``none``: no bin decision, for the success table), ``outcome`` (poured, spilled, slipped, crushed or none), ``failure`` (None on success, else grasp_missed,
   crushed, slipped, spilled, released or no_pour), ``grasped`` and what the grasp was, for comparing
   policies: ``closing_mm`` (jaw setpoint past the cap's diameter at lift-off), ``max_closing_mm`` (the
   deepest while touching), ``squeeze_mm``, ``grip_force_n``, ``slips_lift`` / ``slips_carry`` /
@@ -92,6 +92,7 @@ class PickAndPourRig(SoundSortingRig):
         def num(v):
             return "" if v is None else f"{v:g}"
         labels = {"outcome": s["outcome"], "failure": s["failure"] or "", "grasped": str(s["grasped"]).lower(),
+                  "bins": "none",  # no bin decision (miccheck_data.rollouts: no chance column, no bin ceiling)
                   "audio_condition": heard.condition,
                   "closing_mm": num(g.get("closing_mm")), "max_closing_mm": num(s["max_closing_mm"]),
                   "squeeze_mm": num(g.get("squeeze_mm")), "grip_force_n": num(g.get("force_n")),

@@ -115,7 +115,7 @@ def test_rig_labels_the_grasp_and_the_swapped_twin(tmp_path):
     ep = Dataset.open(ds.root).reader(0)
     [out] = [e.data for e in ep.events() if e.kind == "sim_outcome"]
     assert out["swap_audio"] and out["twin_diverged_step"] is not None  # the twin's cap is another cap
-    t = success_table(ds.root, bins=())  # no bin decision: no chance, no bin ceiling
+    t = success_table(ds.root)  # the episodes say they have no bin decision: no chance, no bin ceiling
     assert t["episodes"] == 2 and set(t["conditions"]) == set(CONDITIONS)
     assert t["chance"] is None and "vision_ceiling" not in t["scene_pairs"] and t["swapped_audio"] == {"episodes": 2}
     g = grasp_summary(rows_from_dataset(ds.root))  # the per-arm grasp table reads the same labels

@@ -1,0 +1,127 @@
+"""The paper's audio ablation on simulated pick-and-pour (task i): ACT vision+audio vs vision-only, trained on
+the same demonstrations, evaluated closed loop as recorded rollouts on unseen scenes.
+
+    python benchmarks/bench_pick_and_pour_act.py [--work runs/pick-and-pour] [--demo-seed 0] [--demos 20]
+        [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--steps N]
+
+Every step is the command a user runs (each printed with its time):
+
+    miccheck synth pick-and-pour DATA --episodes 20 --seed DEMO_SEED        (10 soft, 10 stiff caps; the
+                                                                            listening expert: some fail)
+    miccheck train act --dataset DATA --out RUN --preset pick-and-pour [--no-audio]
+    miccheck eval act RUN --sim pick-and-pour --episodes N --seed S [--swap-audio]   (per scene set S)
+
+The default, 2 scene sets x 8 scenes x 2 caps = 32 rollouts per arm, meets the issue's "30 episodes per
+arm". Pooled over the scene sets, per arm: success per condition and overall with Wilson 95% intervals,
+and where the arms differ (``recorders.sim.pick_and_pour.grasp_table``: how far they closed, the grip force
+at lift-off, slips per phase, crushes). The swapped-audio control (the audio arm hearing the same scene with
+the other cap) is the third row. A run or an evaluation already in --work is reused, not repeated.
+Writes ``benchmarks/results/act_pick-and-pour_demos<D>_scenes<S...>.json`` (command, seeds, commit, date,
+machine, load average, every command's time). ACT training takes 25+ min per arm on a 2-core CPU.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.reproduce_act_preset import machine  # noqa: E402
+
+MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
+TASK = "pick-and-pour"
+
+
+def run(cmd: list[str], log: list[dict]) -> None:
+    shown = " ".join(["miccheck", *cmd[len(MICCHECK):]])
+    print(f"$ {shown}", flush=True)
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    log.append({"command": shown, "seconds": round(time.perf_counter() - t, 1)})
+    print(f"  ({log[-1]['seconds']:.0f} s)", flush=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--work", type=Path, default=ROOT / "runs" / "pick-and-pour")
+    ap.add_argument("--demo-seed", type=int, default=0)
+    ap.add_argument("--demos", type=int, default=20)
+    ap.add_argument("--scene-seeds", type=int, nargs="+", default=[4000, 4001])
+    ap.add_argument("--episodes", type=int, default=8, help="evaluation scenes per condition and scene set")
+    ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
+    ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
+    ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
+    ap.add_argument("--max-seconds", type=float, help="rollout length limit (default: the rig's)")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+
+    from miccheck_data import Dataset
+    from recorders.sim.pick_and_pour.grasp_table import format_grasp_table, grasp_summary, rows_from_dataset
+
+    load_before = os.getloadavg()
+    print(f"load average before: {load_before}", flush=True)
+    t0 = time.perf_counter()
+    log: list[dict] = []
+    data = args.work / f"demos{args.demo_seed}_n{args.demos}"
+    if not (data / "manifest.json").exists():
+        run([*MICCHECK, "synth", TASK, str(data), "--episodes", str(args.demos), "--seed", str(args.demo_seed)], log)
+    demos = Dataset.open(data).entries
+    steps = [] if args.steps is None else ["--steps", str(args.steps)]
+    arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
+    tables, rollouts = {}, {}
+    for arm, (key, flag) in arms.items():
+        if args.only and args.only != key:
+            continue
+        run_dir = args.work / (f"act_{key}_demos{args.demo_seed}" + (f"_steps{args.steps}" if args.steps else ""))
+        if not (run_dir / "train_result.json").exists():
+            run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", TASK,
+                 *flag, *steps], log)
+        for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
+            folders = []
+            for s in args.scene_seeds:
+                out = run_dir / (f"eval_{TASK}_seed{s}" + ("_swapped_audio" if swap else ""))
+                if not (out / f"eval_{TASK.replace('-', '_')}.json").exists():
+                    run([*MICCHECK, "eval", "act", str(run_dir), "--sim", TASK, "--episodes", str(args.episodes),
+                         "--seed", str(s), "--out", str(out), "--no-video", *(["--swap-audio"] if swap else []),
+                         *(["--max-seconds", str(args.max_seconds)] if args.max_seconds else [])], log)
+                folders.append(out / "rollouts")
+            name = arm + (" (swapped audio)" if swap else "")
+            rows = [r for f in folders for r in rows_from_dataset(f)]
+            tables[name] = grasp_summary(rows)
+            rollouts[name] = [str(f) for f in folders]
+    for name, table in tables.items():
+        print(format_grasp_table(f"{name}: ACT preset {TASK}, {args.demos} demos (seed {args.demo_seed}), scene sets "
+                                 f"{args.scene_seeds} x {args.episodes} per condition", table))
+    elapsed = time.perf_counter() - t0
+    print(f"took {elapsed:.0f} s")
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
+    result = {
+        "name": f"act_{TASK}_demos{args.demo_seed}_scenes{'-'.join(map(str, args.scene_seeds))}",
+        "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
+        "command": " ".join(["python", "benchmarks/bench_pick_and_pour_act.py", *(argv if argv is not None else sys.argv[1:])]),
+        "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
+        "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes, "steps": args.steps,
+        "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {TASK} (RecordingSession)",
+        "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(), "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        "seconds": round(elapsed, 1), "commands": log, "arms": tables, "rollouts": rollouts,
+    }
+    args.results.mkdir(parents=True, exist_ok=True)
+    path = args.results / f"{result['name']}{'_' + args.only if args.only else ''}.json"
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"results: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
