@@ -248,6 +248,34 @@ def _pour_experts_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _pour_act_section(results: list[dict]) -> str:
+    """ACT on simulated pick-and-pour (benchmarks/bench_pick_and_pour_act.py): the arms and where they differ."""
+    results = [r for r in results if r.get("kind") == "pick_and_pour_act"]
+    if not results:
+        return ""
+    rows = ["## ACT closed loop (simulated pick-and-pour)", "",
+            "Recorded rollouts (`miccheck eval act --sim pick-and-pour`), pooled over the scene sets; 95% Wilson "
+            "intervals. Closing: median jaw setpoint past the cap's diameter (mm); slips per phase lift / carry / "
+            "tilt (drops among them).", "",
+            "| result | arm | demos (ok) | scene seeds | soft | stiff | overall | closing mm soft / stiff | slips (drops) | "
+            "crushes | command | commit | date | load avg |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for arm, t in r["arms"].items():
+            def cell(c):
+                return f"{c['success_rate']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] ({c['successes']}/{c['episodes']})"
+
+            def closing(c):
+                return f"{t['conditions'][c]['max_closing_mm'].get('median', float('nan')):.2f}"
+            o = t["overall"]
+            slips = " / ".join(f"{o['slips'][p]['slips']} ({o['slips'][p]['drops']})" for p in ("lift", "carry", "tilt"))
+            rows.append(f"| `{r['name']}` | {arm} | {r['demos']} ({r['demo_successes']}) | "
+                        f"{', '.join(map(str, r['scene_seeds']))} | {cell(t['conditions']['soft'])} | "
+                        f"{cell(t['conditions']['stiff'])} | {cell(o)} | {closing('soft')} / {closing('stiff')} | {slips} | "
+                        f"{sum(o['crushes'].values())} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
+                        f"{r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -257,7 +285,8 @@ def render() -> str:
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
-            + _listen_section(results) + _sim_speed_section(results) + _pour_experts_section(results))
+            + _listen_section(results) + _sim_speed_section(results) + _pour_experts_section(results)
+            + _pour_act_section(results))
 
 
 def main(argv=None) -> int:
