@@ -102,15 +102,15 @@ def test_a_fixed_grasp_that_does_not_listen_fails_both_ways():
 def test_rig_labels_the_grasp_and_the_swapped_twin(tmp_path):
     rig = PickAndPourRig(seed=4, image_size=SIZE, swap_audio=True)
     ds = Dataset.create(tmp_path / "ro")
-    plans = rollout_plans(episodes_per_condition=1, seed=4)
+    plans = rollout_plans(episodes_per_condition=1, seed=4, max_seconds=6.5)  # grasped and lifted, not poured
     with rig.session(ds, ExpertSource(rig)) as s:
         results = s.record(plans, reset_seconds=0)
     assert validate_path(ds.root) == []
     for res in results:
         lab = res.labels
-        assert lab["audio_condition"] != lab["condition"] and lab["outcome"] in ("poured", "spilled", "slipped",
-                                                                                 "crushed", "none")
-        assert lab["grasped"] == "true" and float(lab["max_closing_mm"]) > 0
+        assert lab["audio_condition"] != lab["condition"] and lab["outcome"] in ("slipped", "crushed", "none")
+        assert lab["grasped"] == "true" and float(lab["max_closing_mm"]) > 0 and not res.success
+        assert lab["failure"] in ("slipped", "crushed", "no_pour") and lab["bins"] == "none"
         assert {f"slips_{p}" for p in ("lift", "carry", "tilt")} <= set(lab)
     ep = Dataset.open(ds.root).reader(0)
     [out] = [e.data for e in ep.events() if e.kind == "sim_outcome"]
@@ -120,9 +120,9 @@ def test_rig_labels_the_grasp_and_the_swapped_twin(tmp_path):
     assert t["chance"] is None and "vision_ceiling" not in t["scene_pairs"] and t["swapped_audio"] == {"episodes": 2}
     g = grasp_summary(rows_from_dataset(ds.root))  # the per-arm grasp table reads the same labels
     assert g["overall"]["episodes"] == 2 and g["overall"]["max_closing_mm"]["n"] == 2
-    assert g["overall"]["successes"] == t["overall"]["successes"]
-    fails = [r for r in t["details"] if r["success"] is False]
-    assert all(r["failure"] == ep_lab for r, ep_lab in zip(fails, [x.labels["failure"] for x in results if not x.success]))
+    assert g["overall"]["successes"] == t["overall"]["successes"] == 0
+    assert [r["failure"] for r in t["details"]] == [x.labels["failure"] for x in results]  # the task's own kinds
+    assert t["overall"]["wrong_bin"] == t["overall"]["dropped"] == 0  # never mislabelled as a bin task's failure
 
 
 def test_tiny_train_and_rollout_through_the_command_line(tmp_path):
@@ -144,3 +144,16 @@ def test_tiny_train_and_rollout_through_the_command_line(tmp_path):
     assert validate_path(ro) == [] and len(ds) == 2
     lab = ds.reader(0).labels
     assert (lab["task"], lab["scene"], lab["outcome"]) == ("pick_and_pour", "0", "none")  # 0.4 s: nothing poured
+
+
+def test_the_session_feeds_the_expert_what_the_simulator_hears(tmp_path):
+    # a demonstration through RecordingSession stops closing where the expert stepping the simulator does
+    from recorders.sim.pick_and_pour.rig import record_demonstrations
+
+    ds = Dataset.create(tmp_path / "demo")
+    [res] = record_demonstrations(ds, episodes=1, seed=5, image_size=SIZE, max_seconds=6.0)  # closed and lifted
+    [closed] = [e.data for e in ds.reader(0).events() if e.kind == "closed"]
+    direct = run_expert(PickAndPourSim((5, 0), "soft", image_size=SIZE), np.random.default_rng([5, 0, 1]),
+                        max_steps=300)
+    assert closed["width_mm"] == round(direct["closed_width_mm"], 3)
+    assert res.labels["closing_mm"] == f"{direct['grasp']['closing_mm']:g}"
