@@ -54,6 +54,13 @@ def _other(condition: str) -> str:
 class PickAndPourRig(SoundSortingRig):
     """The sound-sorting rig's devices and stepping over :class:`PickAndPourSim` (module docstring)."""
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        source = {"source": "PickAndPourSim"}  # what the episodes' stream metadata name as the device
+        self.cameras[self.camera_name].device_info = lambda: dict(source)
+        mic = self.audio[self.mic_name]
+        mic.device_info = lambda: {**source, "blocksize": mic.blocksize}
+
     def _sim(self, condition: str, start_ns: int) -> PickAndPourSim:
         return PickAndPourSim((self.seed, self.scene), condition, image_size=self.image_size,
                               control_rate_hz=self.control_rate_hz, audio_rate=self.audio_rate,
