@@ -164,8 +164,8 @@ def success_table(dataset, *, episode_ids=None, bins=None) -> dict:
     ``bins``: the outcomes that are a decision; None: the episodes' ``bins`` label (``episode_bins``), the
     default ``BINS`` without one. Empty (a task with no bin decision, e.g. pick-and-pour's ``bins=none``):
     ``chance`` is None and the scene pairs have no ``same_bin`` / ``different_bin`` / ``vision_ceiling``.
-    Conditions appear in the order first recorded. ``ci95`` is the Wilson interval. Scene pairs pair episodes of one scene with the same audio
-    treatment (swapped with swapped, plain with plain).
+    Conditions appear in the order first recorded. ``ci95`` is the Wilson interval. Scene pairs pair
+    episodes of one scene with the same audio treatment (swapped with swapped, plain with plain).
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     wanted = None if episode_ids is None else set(episode_ids)
