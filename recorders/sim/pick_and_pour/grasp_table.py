@@ -97,8 +97,8 @@ def format_grasp_table(name: str, summary: dict) -> str:
         cl = c["max_closing_mm"]
         f = c["grip_force_n"]
         slips = "/".join(f"{c['slips'][p]['slips']}({c['slips'][p]['drops']})" for p in PHASES)
-        out.append(f"  {cond:<9s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] {c['successes']:>2d}/{c['episodes']:<3d} "
-                   f"{cl.get('median', float('nan')):>10.2f} {f.get('median', float('nan')):>7.2f}  {slips:<29s} "
+        out.append(f"  {cond:<9s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] "
+                   f"{c['successes']:>2d}/{c['episodes']:<3d} {cl.get('median', float('nan')):>10.2f} {f.get('median', float('nan')):>7.2f}  {slips:<29s} "
                    f"{sum(c['crushes'].values()):>7d}  {json.dumps(c['outcomes'])}")
     out.append("  closing: median setpoint past the cap's diameter (deepest while touching); force: median at lift-off")
     return "\n".join(out)

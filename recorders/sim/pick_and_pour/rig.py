@@ -9,8 +9,9 @@ simulator, so :class:`~recorders.session.RecordingSession` drives it unchanged:
   the air: ``stop_on_outcome``); ``pop_events`` passes on the simulator's events (grasp, lift_off, slip,
   crush, pour, screw_landed, cap_landed, release, rattle_impact);
 * ``end_episode`` stores ``success`` (the screw in the target container, the cap still held) and the labels
-  ``bins`` (``none``: no bin decision, for the success table), ``outcome`` (poured, spilled, slipped, crushed or none), ``failure`` (None on success, else grasp_missed,
-  crushed, slipped, spilled, released or no_pour), ``grasped`` and what the grasp was, for comparing
+  ``bins`` (``none``: no bin decision, for the success table), ``outcome`` (poured, spilled, slipped,
+  crushed or none), ``failure`` (empty on success, else grasp_missed, crushed, slipped, spilled, released
+  or no_pour), ``grasped`` and what the grasp was, for comparing
   policies: ``closing_mm`` (jaw setpoint past the cap's diameter at lift-off), ``max_closing_mm`` (the
   deepest while touching), ``squeeze_mm``, ``grip_force_n``, ``slips_lift`` / ``slips_carry`` /
   ``slips_tilt`` (slips per phase, a drop or a creep), ``dropped_in``, ``crush``, ``peak_tilt_deg`` and the
@@ -164,7 +165,8 @@ def _record(rig, dataset, source, plans, status) -> list[EpisodeResult]:
 
 def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
                  conditions=CONDITIONS, max_seconds: float = ROLLOUT_SECONDS, status=False, task: str | None = None,
-                 image_size: tuple[int, int] = (96, 128), swap_audio: bool = False, **rig_kwargs) -> list[EpisodeResult]:
+                 image_size: tuple[int, int] = (96, 128), swap_audio: bool = False,
+                 **rig_kwargs) -> list[EpisodeResult]:
     """Closed-loop rollouts of ``action_source`` (a policy), one recorded episode each, stopping once decided.
     ``swap_audio``: the microphone hears the same scene with the other cap. Returns the session's results."""
     rig = PickAndPourRig(seed=seed, image_size=image_size, stop_on_outcome=True, swap_audio=swap_audio, **rig_kwargs)
