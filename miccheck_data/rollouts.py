@@ -9,7 +9,11 @@ A rollout is an episode like any other; what this module reads of each one:
 * the episode's ``success`` attribute (the cap rests in the bin its condition asks for; an episode without
   one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
 * label ``grasped`` (``true`` / ``false``), else whether there is a ``grasp`` event (the jaws closed on
-  the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``.
+  the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``;
+* label ``bins`` (optional): the outcomes that are a decision, comma-separated, or ``none`` (a task without
+  a bin decision: no chance, no bin ceiling); without it ``BINS``;
+* label ``failure`` (optional): a failed episode's kind as the task names it (pick-and-pour: ``crushed``,
+  ``slipped``, ``spilled``, ...); counted beside the three below, and printed after them.
 
 * labels ``audio_condition`` (the condition of the audio the policy was fed; default ``condition``) and
   ``audio_bin`` (the bin that audio asks for): an episode whose ``audio_condition`` differs from its
@@ -37,10 +41,12 @@ import math
 from .dataset import Dataset
 from .reader import EpisodeReader
 
-__all__ = ["BINS", "wilson", "episode_outcome", "follows_audio", "success_table", "format_table"]
+__all__ = ["BINS", "wilson", "episode_bins", "episode_outcome", "follows_audio", "success_table", "format_table"]
 
 #: Outcomes that are a decision (a bin); any other outcome is a cap that ended in no bin.
 BINS = ("left", "right")
+#: The failure kinds every table counts; a ``failure`` label may add a task's own (counted after these).
+FAILURES = ("grasp_missed", "wrong_bin", "dropped")
 NO_SCENE = ""
 
 
@@ -75,9 +81,9 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     said = labels.get("grasped", "")
     grasped = said == "true" if said in ("true", "false") else "grasp" in kinds
     failure = None
-    if success is False:
-        failure = labels.get("failure") or ("grasp_missed" if not grasped else "wrong_bin" if outcome in bins
-                                            else "dropped")
+    if success is False:  # a task that knows better says why in its ``failure`` label (e.g. crushed, slipped)
+        failure = (labels.get("failure") or
+                   ("grasp_missed" if not grasped else "wrong_bin" if outcome in bins else "dropped"))
     condition = labels.get("condition", "")
     audio_condition = labels.get("audio_condition", "") or condition
     return {"audio_condition": audio_condition, "audio_bin": labels.get("audio_bin") or None,
@@ -95,9 +101,9 @@ def _scene_key(scene: str):
 def _counts(rows: list[dict]) -> dict:
     judged = [r for r in rows if r["success"] is not None]
     n, k = len(judged), sum(r["success"] for r in judged)
-    classes = ("grasp_missed", "wrong_bin", "dropped")
-    classes += tuple(sorted({r["failure"] for r in rows if r["failure"] and r["failure"] not in classes}))
-    failures = {f: sum(r["failure"] == f for r in rows) for f in classes}
+    failures = {f: sum(r["failure"] == f for r in rows) for f in FAILURES}
+    for f in sorted({r["failure"] for r in rows} - {None, *FAILURES}):  # a task's own kinds (``failure`` label)
+        failures[f] = sum(r["failure"] == f for r in rows)
     return {"episodes": n, "successes": k, "success_rate": round(k / n, 4) if n else None,
             "ci95": list(wilson(k, n)), **failures, "unjudged": len(rows) - n}
 
@@ -125,7 +131,16 @@ def _pairs(paired: list[dict], conditions: list[str], bins) -> dict:
                                "successes_in_pairs": sum(bool(p[c]["success"]) for p in paired for c in conditions)}}
 
 
-def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
+def episode_bins(ep: EpisodeReader, default=BINS) -> tuple[str, ...]:
+    """The outcomes that are a decision for this episode: its ``bins`` label when it has one (comma-separated;
+    ``none``: a task without a bin decision, e.g. pick-and-pour), else ``default``."""
+    said = ep.labels.get("bins", "")
+    if not said:
+        return tuple(default)
+    return () if said == "none" else tuple(b for b in said.split(",") if b)
+
+
+def success_table(dataset, *, episode_ids=None, bins=None) -> dict:
     """The success table of the rollouts in ``dataset`` (a folder or a :class:`Dataset`), optionally only
     the episodes ``episode_ids``. JSON-able::
 
@@ -146,20 +161,27 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
          "swapped_audio" (only when some episodes were fed the other condition's audio):
              {"episodes", "grasped", "follows_audio" (grasped, in the bin the fed audio asks for),
               "against_audio" (grasped, in the other bin), "no_bin", "follow_rate" (of grasped),
-              "ci95", "by_condition": {cond: same keys}},
+              "ci95", "by_condition": {cond: same keys}} (without bins only {"episodes"}),
          "details": [episode_outcome(...) rows, ordered by condition, then scene]}
 
+    ``bins``: the outcomes that are a decision; None: the episodes' ``bins`` label (``episode_bins``), the
+    default ``BINS`` without one. Empty (a task with no bin decision, e.g. pick-and-pour's ``bins=none``):
+    ``chance`` is None and the scene pairs have no ``same_bin`` / ``different_bin`` / ``vision_ceiling``.
     Conditions appear in the order first recorded. ``ci95`` is the Wilson interval. Scene pairs pair
     episodes of one scene with the same audio treatment (swapped with swapped, plain with plain).
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     wanted = None if episode_ids is None else set(episode_ids)
-    rows = []
+    rows, said = [], set()
     for entry in ds.entries:
         if wanted is not None and entry["episode_id"] not in wanted:
             continue
         with EpisodeReader(ds.episode_path(entry)) as ep:
-            rows.append(episode_outcome(ep, bins=bins))
+            own = tuple(bins) if bins is not None else episode_bins(ep)
+            said.add(own)
+            rows.append(episode_outcome(ep, bins=own))
+    if bins is None:  # the episodes' own (their ``bins`` label), when they agree
+        bins = said.pop() if len(said) == 1 else BINS
     conditions = list(dict.fromkeys(r["condition"] for r in rows))
     rows.sort(key=lambda r: (conditions.index(r["condition"]), _scene_key(r["scene"])))
     by_scene: dict[tuple, dict[str, dict]] = {}
@@ -184,24 +206,27 @@ def success_table(dataset, *, episode_ids=None, bins=BINS) -> dict:
         "scene_pairs": {"conditions": conditions, "pairs": len(paired),
                         "all": sum(all(p[c]["success"] for c in conditions) for p in paired),
                         "none": sum(not any(p[c]["success"] for c in conditions) for p in paired),
-                        "only": only, **_pairs(paired, conditions, bins), "scenes": scenes},
+                        "only": only, **(_pairs(paired, conditions, bins) if bins else {}), "scenes": scenes},
     }
     swapped = [r for r in rows if r["swapped"]]
-    if swapped:
+    if swapped and bins:
         table["swapped_audio"] = {**follows_audio(swapped, bins), "by_condition": {
             c: follows_audio([r for r in swapped if r["condition"] == c], bins) for c in conditions}}
+    elif swapped:  # no bin to follow: the control is the success rate itself (``conditions``)
+        table["swapped_audio"] = {"episodes": len(swapped)}
     table["details"] = rows
     return table
 
 
-_COUNT_KEYS = ("episodes", "successes", "success_rate", "ci95", "grasp_missed", "wrong_bin", "dropped", "unjudged")
+_COUNT_KEYS = {"episodes", "successes", "success_rate", "ci95", "unjudged", *FAILURES}
 
 
 def format_table(table: dict) -> str:
     """The text form of :func:`success_table`: one line per condition, the overall line, the scene pairs."""
+    chance = "  - " if table["chance"] is None else f"{table['chance']:.2f}"
+
     def line(name: str, c: dict) -> str:
         rate = "  - " if not c["episodes"] else f"{c['success_rate']:.2f}"
-        chance = "  - " if table["chance"] is None else f"{table['chance']:.2f}"
         others = [f"{f} {c[f]}" for f in c if f not in _COUNT_KEYS and c[f]]
         return (f"  {name:<10s} {rate} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}] {c['successes']:>3d}/{c['episodes']:<3d}"
                 f" {c['grasp_missed']:>7d} {c['wrong_bin']:>9d} {c['dropped']:>7d}   {chance}"
@@ -223,7 +248,9 @@ def format_table(table: dict) -> str:
                        f"does not listen succeeds at most once per pair ({sp['vision_ceiling']['max_successes']} "
                        f"of {sp['pairs'] * len(sp['conditions'])})")
     f = table.get("swapped_audio")
-    if f:
+    if f and "follow_rate" not in f:
+        out.append(f"  swapped audio: {f['episodes']} rollouts fed the other condition's audio")
+    elif f:
         rate = "-" if f["follow_rate"] is None else f"{f['follow_rate']:.2f}"
         out.append(f"  swapped audio: {f['episodes']} rollouts fed the other condition's audio; of {f['grasped']} "
                    f"grasped, {f['follows_audio']} went to the audio's bin ({rate} [{f['ci95'][0]:.2f}, "
