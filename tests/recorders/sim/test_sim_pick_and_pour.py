@@ -131,10 +131,10 @@ def test_tiny_train_and_rollout_through_the_command_line(tmp_path):
                         "--quiet"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     assert [e["labels"]["condition"] for e in Dataset.open(demos).entries] == ["soft", "stiff"]
-    r = subprocess.run([*CLI, "train", "act", "--dataset", str(demos), "--out", str(run), "--preset", "small",
-                        "--steps", "2", "--batch-size", "2", "--workers", "0"], capture_output=True, text=True,
-                       timeout=300)
-    assert r.returncode == 0, r.stderr[-3000:]
+    from miccheck_models.act.train import ACTTrainConfig, train_act  # in-process: one torch start-up fewer
+
+    train_act(demos, run, ACTTrainConfig(preset="small", steps=2, batch_size=2, num_workers=0, log_every=1,
+                                         cache_in_memory=False), progress=False)
     r = subprocess.run([*CLI, "rollout", str(run), str(ro), "--sim", "pick-and-pour", "--episodes", "1",
                         "--seconds", "0.4", "--seed", "9", "--json"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
