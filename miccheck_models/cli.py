@@ -7,19 +7,23 @@ from pathlib import Path
 
 from miccheck_data.cli_types import fraction, int_list, non_negative, positive
 
+DEVICE_HELP = "where the model runs: cpu, cuda or cuda:N (default: cuda when present, else cpu)"
+
 
 def cmd_train_melcnn(args) -> int:
     from .melcnn.recipes import recipe
     from .melcnn.report import train_lines
+    from .device import resolve_device
     from .melcnn.train import model_config_for, train_melcnn
 
+    resolve_device(args.device)  # a bad --device before any work
     # Flags left out (None) take the recipe's value; --no-augment / --no-balance only ever turn off.
     tc, model_overrides = recipe(args.recipe, train=dict(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
         val_fraction=args.val_fraction, test_fraction=args.test_fraction, group_by=args.group_by,
         hold_out=args.hold_out, label_key=args.label_key, clip=args.clip, num_workers=args.workers,
         train_split=args.train_split, test_split=args.test_split, augment=False if args.no_augment else None,
-        balance=False if args.no_balance else None, patience=args.patience),
+        balance=False if args.no_balance else None, patience=args.patience, device=args.device),
         model=dict(freq_bands=args.freq_bands, pool=args.pool, dropout=args.dropout))
     if tc.patience == 0:
         tc.patience = None  # --patience 0: never stop early
@@ -37,7 +41,7 @@ def cmd_eval_melcnn(args) -> int:
     from .melcnn.train import evaluate_melcnn
 
     m = evaluate_melcnn(args.run, args.dataset, split=args.split, all_windows=args.all, out=args.out,
-                        hold_out=args.hold_out, group_by=args.group_by)
+                        hold_out=args.hold_out, group_by=args.group_by, device=args.device)
     print("\n".join(eval_lines(m)))
     for c, r in m["per_class_recall"].items():
         print(f"  {c:>16s} recall {r:.3f}")
@@ -70,11 +74,13 @@ def cmd_eval_act(args) -> int:
     from miccheck_data.rollouts import format_table
 
     from .act.evaluate import evaluate_act_sim
+    from .device import resolve_device
 
+    resolve_device(args.device)  # a bad --device before any work
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
                          temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds,
-                         swap_audio=args.swap_audio, task=args.sim)
+                         swap_audio=args.swap_audio, task=args.sim, device=args.device)
     print(format_table(s["table"]))
     from .act.evaluate import default_out_name, results_name
 
@@ -149,7 +155,8 @@ def add_train_act_arguments(a) -> None:
     g.add_argument("--n-action-steps", type=positive(int),
                    help="actions executed from each chunk before predicting again, saved with the policy")
     a.add_argument("--workers", type=non_negative(int), default=2)
-    a.add_argument("--device", default="cpu", help="cpu or cuda (torchrun -m miccheck_models.act.train for several GPUs)")
+    a.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda when present, else cpu; on cuda bfloat16 "
+                                    "mixed precision; torchrun -m miccheck_models.act.train for several GPUs)")
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--resume", action="store_true")
 
@@ -210,6 +217,7 @@ def register(sub) -> None:
     m.add_argument("--channels", type=int_list, default=(16, 32, 64), help="widths of the three Conv-BN-ReLU blocks")
     m.add_argument("--kernel-size", type=positive(int), default=3)
     m.add_argument("--workers", type=non_negative(int), default=2)
+    m.add_argument("--device", help=DEVICE_HELP)
     m.add_argument("--resume", action="store_true")
     m.set_defaults(func=cmd_train_melcnn)
 
@@ -227,6 +235,7 @@ def register(sub) -> None:
     add_split_arguments(m, default=None)
     m.add_argument("--all", action="store_true", help="every window of the dataset")
     m.add_argument("--out", type=Path)
+    m.add_argument("--device", help=DEVICE_HELP)
     m.set_defaults(func=cmd_eval_melcnn)
 
     a = es.add_parser("act", help="closed loop in a simulated task's rig, recorded as rollouts",
@@ -250,6 +259,7 @@ def register(sub) -> None:
                    help="the swapped-audio control: each episode hears the same scene under the other condition "
                         "(OUT default: RUN/eval_seed<SEED>_swapped_audio); the table counts decisions that follow "
                         "the audio")
+    a.add_argument("--device", help="where the policy runs: " + DEVICE_HELP.split(": ", 1)[1])
     a.set_defaults(func=cmd_eval_act)
 
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")

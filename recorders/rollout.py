@@ -13,7 +13,8 @@ is recorded as an episode.
 
 The policy comes from the entry-point group ``miccheck.policies`` (ACT: ``miccheck_models.act.rollout:
 load_action_source``), so ``recorders`` never imports a model package. A loader is called as
-``load(run, n_action_steps=, temporal_ensemble=, mic=, camera_map=, threads=)`` and returns an action
+``load(run, n_action_steps=, temporal_ensemble=, mic=, camera_map=, threads=[, device=])`` (``device`` only
+when ``--device`` is given) and returns an action
 source (``next_action(observation)``; optional ``begin_episode(plan, index)`` (the session's episode hook),
 ``control_rate_hz``, ``audio_rate``, ``image_size``, ``task``, ``describe()``, ``calls``, ``mean_step_ms``) or
 None when ``run`` is not its kind of run. After recording, the success table of the new episodes (``miccheck_data.rollouts``) is printed.
@@ -62,6 +63,9 @@ def register(sub) -> None:
     p.add_argument("--sim-audio", choices=("auto", "pulse", "generator", "none"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="stand-ins' seed; --sim TASK: scene i has seed (SEED, i)")
     p.add_argument("--threads", type=positive(int), default=1, help="torch threads for inference (default 1)")
+    p.add_argument("--device", default=None,
+                   help="where the policy runs: cpu, cuda or cuda:N (default: the policy's choice; ACT: cuda when "
+                        "present, else cpu); passed to the policy loader")
     p.add_argument("--json", action="store_true", help="print the success table as JSON")
     p.add_argument("--quiet", action="store_true", help="no status line and no table")
     p.set_defaults(func=cmd_rollout)
@@ -157,6 +161,8 @@ def cmd_rollout(args) -> int:
     try:
         options = dict(n_action_steps=args.n_action_steps, temporal_ensemble=args.temporal_ensemble,
                        mic=args.mic_name, camera_map=_camera_map(args.camera_map), threads=args.threads)
+        if args.device is not None:  # only when given: a policy loader without the option still loads
+            options["device"] = args.device
     except ValueError as exc:
         print(f"miccheck: error: rollout: {exc}", file=sys.stderr)
         return 2

@@ -45,6 +45,12 @@ class InMemoryFrames(TorchDataset):
         self.tensors = {key: torch.cat(chunks) for key, chunks in parts.items()}
         self._n = len(view)
 
+    def to(self, device) -> "InMemoryFrames":
+        """Move every tensor to ``device`` (a GPU: batches are then gathered there, with no host copy per
+        step); returns self. Index tensors given to ``batch`` may stay on the CPU."""
+        self.tensors = {key: value.to(device) for key, value in self.tensors.items()}
+        return self
+
     def __len__(self) -> int:
         return self._n
 

@@ -59,7 +59,8 @@ def results_name(task: str = "sound-sorting") -> str:
 def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed: int = 1000,
                      out: str | Path | None = None, save_frames: bool = True,
                      temporal_ensemble: float | None = None, n_action_steps: int | None = None,
-                     max_seconds: float | None = None, swap_audio: bool = False, task: str = "sound-sorting") -> dict:
+                     max_seconds: float | None = None, swap_audio: bool = False, task: str = "sound-sorting",
+                     device: str | None = None) -> dict:
     """Record ``episodes_per_condition`` rollouts per condition (scene i: seed ``(seed, i)``, the same scenes
     under every condition) of simulated ``task`` (a ``miccheck rollout --sim`` name) into ``out/rollouts`` and
     write ``out/eval_<task>.json`` (``results_name``; + a frame strip
@@ -73,7 +74,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     of the run's setting; ``n_action_steps``: actions executed from each chunk before predicting again
     (default: the run's); ``max_seconds``: episode length limit (default: the rig's, 15 s). ``swap_audio``:
     the swapped-audio control (each episode hears the same scene under the other condition; ``out``
-    defaults to ``RUN/eval_seed<seed>_swapped_audio``).
+    defaults to ``RUN/eval_seed<seed>_swapped_audio``). ``device``: where the policy runs (``miccheck rollout
+    --device``; None: cuda when present, else cpu).
 
     Returns the JSON written: ``success_rate`` / ``successes`` / ``outcomes`` per condition,
     ``overall_success_rate``, ``details`` (per rollout: condition, episode (scene index), episode_id,
@@ -89,7 +91,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
 
     t0 = time.perf_counter()
     run = Path(run)
-    source = load_action_source(run, n_action_steps=n_action_steps, temporal_ensemble=temporal_ensemble)
+    source = load_action_source(run, n_action_steps=n_action_steps, temporal_ensemble=temporal_ensemble,
+                                device="cpu")  # read for its description only
     if source is None:  # a folder, but not an ACT run: say exactly why
         from ..run_folder import ACT, read_config
 
@@ -110,6 +113,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         argv += ["--seconds", str(float(max_seconds))]
     if swap_audio:
         argv.append("--swap-audio")
+    if device is not None:
+        argv += ["--device", str(device)]
     code = miccheck(argv)
     if code != 0:
         raise MicCheckError(data, None, f"recording the rollouts failed (`miccheck {' '.join(argv)}` exited {code})")
@@ -117,6 +122,9 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     summary = _summary(run, source, table, seed, int(episodes_per_condition), time.perf_counter() - t0, swap_audio)
     out.mkdir(parents=True, exist_ok=True)
     summary["task"] = task
+    from ..device import resolve_device
+
+    summary["device"] = str(resolve_device(device))
     (out / results_name(task)).write_text(json.dumps(summary, indent=1, default=str) + "\n")
     if save_frames:
         ds = Dataset.open(data)

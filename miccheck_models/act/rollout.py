@@ -5,7 +5,7 @@ the entry-point group ``miccheck.policies`` for an action source; this module is
 ``recorders`` nor ``miccheck_models`` imports the other. The protocol::
 
     load_action_source(run, *, n_action_steps=None, temporal_ensemble=None, mic=None, camera_map=None,
-                       threads=None) -> PolicyActionSource | None   (None: the folder is not an ACT run)
+                       threads=None, device=None) -> PolicyActionSource | None   (None: not an ACT run)
 
     source.next_action(observation) -> float32 (joints,) or None    (None: hold, no fresh state or image yet)
     source.begin_episode(plan, index) / source.reset()               (each episode start; the session's hook)
@@ -64,7 +64,7 @@ class PolicyActionSource:
 
     def describe(self) -> dict:
         c = self.policy.config
-        return {"policy": "act", "run": self.run, "use_audio": bool(c.use_audio), "cameras": list(self.cameras),
+        return {"policy": "act", "run": self.run, "device": str(self.policy.device), "use_audio": bool(c.use_audio), "cameras": list(self.cameras),
                 "image_size": list(self.image_size), "control_rate_hz": self.control_rate_hz,
                 "audio_rate": self.audio_rate, "audio_window_s": c.audio_window_s,
                 "n_action_steps": c.n_action_steps, "temporal_ensemble_coeff": c.temporal_ensemble_coeff}
@@ -115,7 +115,7 @@ class PolicyActionSource:
 
 def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensemble: float | None = None,
                        mic: str | None = None, camera_map: dict | None = None,
-                       threads: int | None = None) -> PolicyActionSource | None:
+                       threads: int | None = None, device: str | None = None) -> PolicyActionSource | None:
     """The ``miccheck.policies`` entry point ``act``: a :class:`PolicyActionSource` for the ACT run folder
     ``run``, or None when ``run`` is a folder but not an ACT run (another policy's). ``MicCheckError`` for
     a missing folder or a damaged ACT run.
@@ -123,8 +123,11 @@ def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensem
     ``n_action_steps``: actions executed from each chunk before predicting again (default: the run's);
     ``temporal_ensemble``: ACT temporal ensembling with this coefficient instead (one action per chunk);
     ``mic``: the rig's microphone to listen to (default: its first); ``camera_map``: policy camera -> rig
-    camera; ``threads``: torch threads for inference (the recorder's threads share the cores).
+    camera; ``threads``: torch threads for inference (the recorder's threads share the cores); ``device``:
+    where the policy runs (None: cuda when present, else cpu; ``MicCheckError`` naming ``--device`` for cuda
+    without a GPU).
     """
+    from ..device import resolve_device
     from ..run_folder import ACT, kind_of, read_json
 
     folder = Path(run)
@@ -134,7 +137,7 @@ def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensem
         import torch
 
         torch.set_num_threads(max(1, int(threads)))
-    policy = ACTPolicy.load(folder)
+    policy = ACTPolicy.load(folder, device=resolve_device(device))
     if temporal_ensemble is not None:
         policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=float(temporal_ensemble),
                                             n_action_steps=1)

@@ -29,6 +29,8 @@ from miccheck_data.progress import progress_bar
 from miccheck_data.views import InMemoryFrames
 from miccheck_data.views.in_memory import sample_nbytes
 
+from ..device import amp_dtype, autocast, grad_scaler, resolve_device
+from ..device import describe as describe_device
 from ..metrics import plot_curves
 from .config import ACTConfig
 from .frontend import config_for_dataset, policy_frames
@@ -73,7 +75,10 @@ class ACTTrainConfig:
     # --- how to run (not part of a recipe) ---
     num_workers: int = 2
     seed: int = 0
-    device: str = "cpu"
+    device: str | None = None  # None: cuda when present, else cpu (miccheck_models.device)
+    # On cuda: forward and loss under bfloat16 autocast (float16 with loss scaling on cards without
+    # bfloat16); weights and optimiser stay float32. Never on the CPU.
+    mixed_precision: bool = True
     save_every: int = 500
     log_every: int = 25
     # Read every frame into memory once (None: when it fits in cache_max_gb). Demonstration sets are small
@@ -153,7 +158,14 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
               progress: bool = True) -> dict:
     tc = (tc or ACTTrainConfig()).resolved()
     world, rank, local = _dist()
-    device = torch.device(f"cuda:{local}" if tc.device == "cuda" else tc.device)
+    device = resolve_device(tc.device)
+    if device.type == "cuda" and device.index is None:
+        device = torch.device("cuda", local)  # one GPU per torchrun process
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    tc = dataclasses.replace(tc, device=device.type)  # train_config.json names the device it ran on
+    amp = amp_dtype(device) if tc.mixed_precision else None
+    scaler = grad_scaler(device, amp)
     out = Path(out)
     torch.manual_seed(tc.seed + rank)
     np.random.seed(tc.seed + rank)
@@ -187,10 +199,12 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         torch.set_num_threads(max(1, (os.cpu_count() or 1) // world - busy))
     if cache:
         frames = InMemoryFrames(view, num_workers=tc.num_workers, progress=progress and rank == 0)
+        if device.type == "cuda":
+            frames.to(device)  # batches are gathered on the GPU: no host copy per step
         # Same seed on every rank: each takes its own stride of one permutation.
         generator = torch.Generator().manual_seed(tc.seed + step)
         weights = motion_weights(frames.tensors["action"], frames.tensors["action_is_pad"], policy_stats,
-                                 tc.oversample_motion) if tc.oversample_motion else None
+                                 tc.oversample_motion).cpu() if tc.oversample_motion else None  # drawn with a CPU generator
         loader = _Epochs(lambda: frames.batches(tc.batch_size, generator=generator, rank=rank, world_size=world,
                                                 weights=weights))
         sampler = None
@@ -200,47 +214,52 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         sampler = torch.utils.data.DistributedSampler(view, num_replicas=world, rank=rank, seed=tc.seed) if world > 1 else None
         loader = DataLoader(view, batch_size=tc.batch_size, shuffle=sampler is None, sampler=sampler,
                             num_workers=tc.num_workers, drop_last=True, persistent_workers=tc.num_workers > 0,
-                            generator=torch.Generator().manual_seed(tc.seed + step))
+                            generator=torch.Generator().manual_seed(tc.seed + step), pin_memory=device.type == "cuda")
     shift_gen = torch.Generator().manual_seed(tc.seed * 1_000_003 + rank * 7919 + step)
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "train_config.json").write_text(json.dumps(train_record(tc, config, dataset, world), indent=1))
+        record = {**train_record(tc, config, dataset, world), "device": describe_device(device, amp)}
+        (out / "train_config.json").write_text(json.dumps(record, indent=1))
     bar = progress_bar(total=tc.steps, initial=step, desc=f"train act ({'vision+audio' if tc.use_audio else 'vision only'})",
                        unit="step", disable=not progress or rank != 0)
     t0, steps_run = time.perf_counter(), 0
     epoch = 0
-    running = []
+    running, running_loss = [], torch.zeros((), device=device)  # the loss is summed on the device
+    ddp.train()  # _save puts the model back in training mode
     while step < tc.steps:
         if sampler is not None:
             sampler.set_epoch(epoch)
         for batch in loader:
             if step >= tc.steps:
                 break
-            batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, torch.Tensor)}
+            batch = {k: v.to(device, non_blocking=True) for k, v in batch.items() if isinstance(v, torch.Tensor)}
             if tc.image_shift_px:
                 for key in config.image_keys:
                     batch[key] = random_shift(batch[key], tc.image_shift_px, generator=shift_gen)
             batch = normalizer(batch)
-            ddp.train()
-            loss, parts = model.compute_loss(batch, forward=ddp)
+            with autocast(device, amp):
+                loss, parts = model.compute_loss(batch, forward=ddp)
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            scaler.scale(loss).backward()
+            scaler.unscale_(opt)
             torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
             factor = lr_factor(step, config, tc.steps)
             for group, base in zip(opt.param_groups, base_lrs):
                 group["lr"] = base * factor
-            opt.step()
+            scaler.step(opt)
+            scaler.update()
             step += 1
             steps_run += 1
-            running.append((float(loss.detach()), parts["l1"], parts["kl"]))
+            running_loss += loss.detach().float()
+            running.append((parts["l1"], parts["kl"]))
             if step % tc.log_every == 0 or step == tc.steps:
                 arr = np.array(running)
                 history["step"].append(step)
-                history["loss"].append(float(arr[:, 0].mean()))
-                history["l1"].append(float(arr[:, 1].mean()))
-                history["kl"].append(float(arr[:, 2].mean()))
+                history["loss"].append(float(running_loss) / len(running))
+                history["l1"].append(float(arr[:, 0].mean()))
+                history["kl"].append(float(arr[:, 1].mean()))
                 history["lr"].append(base_lrs[0] * factor)
-                running = []
+                running, running_loss = [], torch.zeros((), device=device)
                 bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}", refresh=False)
             bar.update(1)
             if rank == 0 and (step % tc.save_every == 0 or step == tc.steps):
@@ -249,7 +268,8 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     bar.close()
     elapsed = time.perf_counter() - t0
     result = {"steps": step, "seconds": round(elapsed, 1), "cached_in_memory": bool(cache), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
-              "final_loss": history["loss"][-1] if history["loss"] else None, "world_size": world}
+              "final_loss": history["loss"][-1] if history["loss"] else None, "world_size": world,
+              **describe_device(device, amp)}
     if rank == 0:
         (out / "history.json").write_text(json.dumps(history, indent=1))
         plot_curves(history, out / "loss.png", x_label="step",

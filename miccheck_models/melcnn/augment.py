@@ -32,36 +32,35 @@ class WaveAugment:
         target = torch.nn.functional.one_hot(y, n_classes).to(x.dtype)
         if b == 0:
             return x, target
-        u = lambda *shape: torch.rand(*shape, generator=gen)  # noqa: E731
-        out = torch.empty_like(x)
+        dev = x.device  # ``gen`` must be a generator of this device
+        u = lambda *shape: torch.rand(*shape, generator=gen, device=dev)  # noqa: E731
         shift = ((u(b) * 2 - 1) * self.max_shift * n).long()
-        for i in range(b):
-            out[i] = torch.roll(x[i], int(shift[i]), dims=-1)
+        # Every row rolled by its own shift in one gather (torch.roll's out[j] = x[(j - shift) % n]).
+        index = (torch.arange(n, device=dev) - shift[:, None]) % n  # (B, N)
+        out = x.gather(-1, index[:, None, :].expand(-1, x.shape[1], -1))
         out = out * (10 ** ((u(b, 1, 1) * 2 - 1) * self.gain_db / 20))
         if self.mix_p > 0 and b > 1:
-            partner = torch.randperm(b, generator=gen)
-            lam = _beta(self.mix_alpha, b, gen)
+            partner = torch.randperm(b, generator=gen, device=dev)
+            lam = _beta(self.mix_alpha, b, gen, dev)
             lam = torch.maximum(lam, 1 - lam)
-            lam = torch.where(u(b) < self.mix_p, lam, torch.ones(b))
+            lam = torch.where(u(b) < self.mix_p, lam, torch.ones(b, device=dev))
             out = lam[:, None, None] * out + (1 - lam[:, None, None]) * out[partner]
             target = lam[:, None] * target + (1 - lam[:, None]) * target[partner]
         if self.noise_p > 0:
             rms = out.pow(2).mean(dim=(1, 2), keepdim=True).sqrt().clamp(min=1e-5)
             snr = self.snr_db[0] + u(b, 1, 1) * (self.snr_db[1] - self.snr_db[0])
-            noise = torch.randn(out.shape, generator=gen) * rms * 10 ** (-snr / 20)
+            noise = torch.randn(out.shape, generator=gen, device=dev) * rms * 10 ** (-snr / 20)
             out = out + noise * (u(b, 1, 1) < self.noise_p)
         return out.clamp(-1.0, 1.0), target
 
 
-def _beta(alpha: float, n: int, gen: torch.Generator) -> torch.Tensor:
+def _beta(alpha: float, n: int, gen: torch.Generator, device: torch.device | str = "cpu") -> torch.Tensor:
     """``n`` draws of Beta(alpha, alpha) from ``gen`` (Johnk's algorithm: uniforms only, quick for alpha < 1;
-    torch's Beta distribution takes no generator, and the augmentation must be seeded)."""
-    out = torch.empty(n)
-    for i in range(n):
-        while True:
-            a, b = torch.rand(2, generator=gen)
-            x, y = float(a) ** (1 / alpha), float(b) ** (1 / alpha)
-            if 0 < x + y <= 1:
-                out[i] = x / (x + y)
-                break
-    return out
+    torch's Beta distribution takes no generator, and the augmentation must be seeded). Candidates are
+    drawn in batches and the first accepted ones kept, so a batch costs a round or two of tensor ops."""
+    out = torch.empty(0, device=device)
+    while len(out) < n:
+        a, b = torch.rand(2, 2 * n + 8, generator=gen, device=device).pow(1 / alpha)
+        s = a + b
+        out = torch.cat([out, (a / s)[(s > 0) & (s <= 1)]])
+    return out[:n]

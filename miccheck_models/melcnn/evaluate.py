@@ -21,14 +21,17 @@ from .model import MelCNN
 
 def evaluate_melcnn(run: str | Path, dataset, *, split: str | None = None, seed: int | None = None,
                     all_windows: bool = False, out: str | Path | None = None, num_workers: int = 2,
-                    hold_out: str | None = None, group_by: str | None = None) -> dict:
+                    hold_out: str | None = None, group_by: str | None = None, device: str | None = None) -> dict:
     """Metrics of the run's models on ``dataset``: the test side of the run's split (or of ``split``,
-    ``hold_out``, ``group_by``, ``seed`` where given), or every window with ``all_windows``."""
+    ``hold_out``, ``group_by``, ``seed`` where given), or every window with ``all_windows``. ``device``:
+    where the models run (None: cuda when present, else cpu)."""
+    from ..device import resolve_device
     from ..run_folder import read_json
     from .train import brief, compute_features, make_view, scored
 
     run = Path(run)
-    model = MelCNN.from_pretrained(run)
+    device = resolve_device(device)
+    model = MelCNN.from_pretrained(run).to(device)
     ds = Dataset.open(dataset) if not isinstance(dataset, Dataset) else dataset
     saved = read_json(run / "train_config.json") if (run / "train_config.json").exists() else {}
     tc = saved.get("train", {})
@@ -55,10 +58,10 @@ def evaluate_melcnn(run: str | Path, dataset, *, split: str | None = None, seed:
     models = {}
     for sub in ("cnn", "linear"):
         if (run / sub / "config.json").exists():
-            models[sub] = brief(scored(MelCNN.from_pretrained(run / sub), feats, labels, names))
+            models[sub] = brief(scored(MelCNN.from_pretrained(run / sub).to(device), feats, labels, names))
     metrics.update({"evaluated_on": "all" if all_windows else "test", "shipped": model.config.classifier,
                     "models": models, "chance": chance_metrics(view.labels[sp.train], labels.numpy(), names),
-                    "split": desc, "dataset": str(ds.root), "run": str(run)})
+                    "split": desc, "dataset": str(ds.root), "run": str(run), "device": str(device)})
     out = Path(out) if out else run / "eval"
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))

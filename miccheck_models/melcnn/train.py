@@ -12,7 +12,8 @@ not beat the baseline on validation, the baseline is the model the run ships.
     config.json, model.safetensors   the shipped classifier (config "classifier": "cnn" or "linear";
                                      MelCNN.from_pretrained and `miccheck classify` load either)
     cnn/, linear/                    the CNN checkpoint chosen on validation; the linear baseline
-    checkpoint.pt                    last epoch: model, optimiser, history, for --resume
+    checkpoint.pt                    model, optimiser, history, for --resume: written with cnn/ at most
+                                     every ``save_every_s`` (30 s) and after the last epoch
     train_config.json                the training settings and the split
     history.json, curves.png         loss and accuracy per epoch (train and validation; never test)
     metrics.json, confusion.png      test metrics of the shipped model, and beside them the CNN's
@@ -20,6 +21,8 @@ not beat the baseline on validation, the baseline is the model the run ships.
 """
 from __future__ import annotations
 
+import copy
+import dataclasses
 import json
 import math
 import shutil
@@ -38,6 +41,8 @@ from miccheck_data.progress import progress_bar
 from miccheck_data.views import AudioWindows
 from miccheck_data.windowing import WindowSpec
 
+from ..device import describe as describe_device
+from ..device import resolve_device
 from ..metrics import chance_metrics, classification_metrics, plot_confusion, plot_curves, wilson_interval
 from .augment import WaveAugment
 from .config import MelCNNConfig
@@ -66,7 +71,10 @@ class TrainConfig:
     balance: bool = True  # class-balanced loss (weights n / (K n_k) from the training side)
     patience: int | None = 20  # stop after this many epochs without a better validation score
     baseline: bool = True  # fit the linear baseline; ship it when the CNN does not beat it on validation
-    device: str = "cpu"
+    device: str | None = None  # None: cuda when present, else cpu (``miccheck_models.device``)
+    # Write checkpoint.pt and the best epoch's cnn/ at most this often (and after the last epoch): a file
+    # per epoch costs more than a small set's epoch. An interrupted run resumes from the last write.
+    save_every_s: float = 30.0
 
     def split_kwargs(self) -> dict:
         return {"val_fraction": self.val_fraction, "test_fraction": self.test_fraction, "seed": self.seed,
@@ -107,8 +115,9 @@ def make_view(dataset, model_cfg: MelCNNConfig, *, clip: bool = False, classes=N
 def compute_features(model: MelCNN, view, indices, *, batch_size: int = 64, num_workers: int = 2,
                      desc: str = "features") -> tuple[torch.Tensor, torch.Tensor]:
     """Un-normalised log-Mel (n, 1, n_mels, frames) and labels for the given window indices."""
+    device = _device_of(model)
     loader = DataLoader(view.subset(indices) if hasattr(view, "subset") else view, batch_size=batch_size,
-                        num_workers=num_workers, shuffle=False)
+                        num_workers=num_workers, shuffle=False, pin_memory=device.type == "cuda")
     feats, labels = [], []
     threads = torch.get_num_threads()
     if num_workers:
@@ -116,7 +125,7 @@ def compute_features(model: MelCNN, view, indices, *, batch_size: int = 64, num_
         torch.set_num_threads(max(1, threads - num_workers))
     try:
         for x, y in progress_bar(loader, desc=desc, leave=False, unit="batch"):
-            feats.append(model.frontend.logmel_of(x))
+            feats.append(model.frontend.logmel_of(x.to(device, non_blocking=True)))
             labels.append(y)
     finally:
         torch.set_num_threads(threads)
@@ -125,9 +134,11 @@ def compute_features(model: MelCNN, view, indices, *, batch_size: int = 64, num_
     return torch.cat(feats), torch.cat(labels)
 
 
-def load_waveforms(view, indices, *, batch_size: int = 64, num_workers: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+def load_waveforms(view, indices, *, batch_size: int = 64, num_workers: int = 2,
+                   pin_memory: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
     """The int16 windows (n, channels, samples) and labels for ``indices`` (kept for augmentation)."""
-    loader = DataLoader(view.subset(indices), batch_size=batch_size, num_workers=num_workers, shuffle=False)
+    loader = DataLoader(view.subset(indices), batch_size=batch_size, num_workers=num_workers, shuffle=False,
+                        pin_memory=pin_memory)
     xs, ys = [], []
     for x, y in progress_bar(loader, desc="read (train)", leave=False, unit="batch"):
         xs.append(x)
@@ -140,19 +151,26 @@ def load_waveforms(view, indices, *, batch_size: int = 64, num_workers: int = 2)
 @torch.no_grad()
 def logmel_batches(model, waves: torch.Tensor, batch_size: int = 128) -> torch.Tensor:
     """Un-normalised log-Mel of waveforms (n, channels, samples), in batches."""
-    out = [model.frontend.logmel_of(waves[i:i + batch_size]) for i in range(0, len(waves), batch_size)]
+    device = _device_of(model)
+    out = [model.frontend.logmel_of(waves[i:i + batch_size].to(device)) for i in range(0, len(waves), batch_size)]
     return torch.cat(out) if out else torch.zeros(0)
 
 
 @torch.no_grad()
 def predict(model, feats: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
-    """Class probabilities for un-normalised log-Mel features."""
+    """Class probabilities for un-normalised log-Mel features (on the model's device)."""
     model.eval()
-    out = [torch.softmax(model.classify_features(model.frontend.norm(feats[i:i + batch_size])), -1)
+    device = _device_of(model)
+    out = [torch.softmax(model.classify_features(model.frontend.norm(feats[i:i + batch_size].to(device))), -1)
            for i in range(0, len(feats), batch_size)]
-    return torch.cat(out) if out else torch.zeros(0, model.config.n_classes)
+    return torch.cat(out) if out else torch.zeros(0, model.config.n_classes, device=device)
 
 
+def _device_of(model) -> torch.device:
+    """Where ``model``'s weights (or, without any, its buffers) are."""
+    for t in (*model.parameters(), *model.buffers()):
+        return t.device
+    return torch.device("cpu")
 
 
 def scored(model, feats: torch.Tensor, labels: torch.Tensor, class_names: list[str]) -> dict:
@@ -179,6 +197,17 @@ def _soft_cross_entropy(logits: torch.Tensor, target: torch.Tensor, weight: torc
     return -(wt * logp).sum() / wt.sum().clamp(min=1e-12)
 
 
+def _save_progress(out: Path, model, opt, best, **state) -> None:
+    """Write the best epoch's model (``best``, a copy; None when unchanged since the last write) to
+    ``out/cnn`` and the last epoch to ``out/checkpoint.pt`` (``state``: history, best_score, best_epoch,
+    since_best, epoch, rng), together, so a resumed run finds them consistent. Returns None: nothing is
+    left unwritten."""
+    if best is not None:
+        best.save_pretrained(out / "cnn")
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), **state}, out / "checkpoint.pt")
+    return None
+
+
 def _empty_side(ds, split, side: str):
     from miccheck_data.errors import DatasetError
 
@@ -191,6 +220,8 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     """Train on ``dataset`` (folder or Dataset) into run folder ``out``; returns the metrics (also in
     ``metrics.json``): the shipped model's on the test side at the top level, the rest beside them."""
     tc = train_cfg or TrainConfig()
+    device = resolve_device(tc.device)
+    tc = dataclasses.replace(tc, device=str(device))  # train_config.json names the device it ran on
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(tc.seed)
@@ -212,11 +243,12 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     for side in ("train", "val", "test"):
         if not getattr(split, side):
             _empty_side(ds, split, side)
-    model = MelCNN(model_cfg).to(tc.device)
+    model = MelCNN(model_cfg).to(device)
 
     t0 = time.perf_counter()
     if tc.augment:
-        waves, y_tr = load_waveforms(view, split.train, num_workers=tc.num_workers)
+        waves, y_tr = load_waveforms(view, split.train, num_workers=tc.num_workers, pin_memory=device.type == "cuda")
+        waves = waves.to(device)  # int16, augmented on the device each batch
         x_tr = logmel_batches(model, waves)
     else:
         waves = None
@@ -225,8 +257,8 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     x_te, y_te = compute_features(model, view, split.test, num_workers=tc.num_workers, desc="features (test)")
     feature_s = time.perf_counter() - t0
     model.frontend.norm.fit([x_tr])  # statistics from the training split only
-    x_tr, x_va, y_tr, y_va = x_tr.to(tc.device), x_va.to(tc.device), y_tr.to(tc.device), y_va.to(tc.device)
-    weight = class_weights(y_tr.cpu(), k).to(tc.device) if tc.balance else None
+    x_tr, x_va, y_tr, y_va = x_tr.to(device), x_va.to(device), y_tr.to(device), y_va.to(device)
+    weight = class_weights(y_tr.cpu(), k).to(device) if tc.balance else None
 
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     history = {"epoch": [], "train_loss": [], "val_loss": [], "train_accuracy": [], "val_accuracy": [],
@@ -234,18 +266,22 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     best_score, best_epoch, start_epoch, since_best = -1.0, 0, 0, 0
     ckpt_path = out / "checkpoint.pt"
     if resume and ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location=tc.device, weights_only=False)
+        ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
         history, start_epoch = ckpt["history"], ckpt["epoch"]
         best_score, best_epoch, since_best = ckpt.get("best_score", -1.0), ckpt.get("best_epoch", 0), ckpt.get("since_best", 0)
         torch.set_rng_state(ckpt["rng"])
     augment = WaveAugment()
-    (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "split": split.to_dict(),
+    (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "device": describe_device(device),
+                                                       "split": split.to_dict(),
                                                        "augment": augment.to_dict() if tc.augment else None,
                                                        "selection": SELECTION, "dataset": str(ds.root)}, indent=1))
     gen = torch.Generator().manual_seed(tc.seed + start_epoch)
+    # The augmentation draws on the device its waveforms are on (on the CPU: the permutation's generator).
+    aug_gen = gen if device.type == "cpu" else torch.Generator(device).manual_seed(tc.seed + start_epoch)
     n = len(x_tr)
+    best, saved_at = None, time.perf_counter()  # the best epoch's model while not yet written
     train_windows, stopped_early = 0, False
     t_train = time.perf_counter()
     bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
@@ -254,17 +290,17 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             stopped_early = True
             break
         model.train()
-        perm = torch.randperm(n, generator=gen)
-        total, correct, loss_sum = 0, 0, 0.0
+        perm = torch.randperm(n, generator=gen).to(device)
+        # Summed on the device and read once per epoch: no host sync per step.
+        total, correct, loss_sum = 0, torch.zeros((), device=device), torch.zeros((), device=device)
         for i in range(0, n, tc.batch_size):
             idx = perm[i:i + tc.batch_size]
             if len(idx) < 2:  # BatchNorm needs more than one example
                 continue
             if waves is not None:
-                wave, target = augment(mono_float(waves[idx]), y_tr[idx].cpu(), k, gen)
+                wave, target = augment(mono_float(waves[idx]), y_tr[idx], k, aug_gen)
                 with torch.no_grad():
-                    batch = model.frontend.logmel_of(wave.to(tc.device))
-                target = target.to(tc.device)
+                    batch = model.frontend.logmel_of(wave)
             else:
                 batch, target = x_tr[idx], nn.functional.one_hot(y_tr[idx], k).float()
             logits = model.classify_features(model.frontend.norm(batch))
@@ -272,31 +308,34 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            loss_sum += float(loss.detach()) * len(idx)
-            correct += int((logits.argmax(-1) == y_tr[idx]).sum())
+            loss_sum += loss.detach() * len(idx)
+            correct += (logits.detach().argmax(-1) == y_tr[idx]).sum()
             total += len(idx)
         train_windows += total
         probs = predict(model, x_va)
         pred = probs.argmax(-1)
         val_score = balanced_accuracy(y_va, pred, k)
         history["epoch"].append(epoch + 1)
-        history["train_loss"].append(loss_sum / max(total, 1))
+        history["train_loss"].append(float(loss_sum) / max(total, 1))
         history["val_loss"].append(float(nn.functional.nll_loss(torch.log(probs + 1e-12), y_va, weight=weight)))
-        history["train_accuracy"].append(correct / max(total, 1))
+        history["train_accuracy"].append(int(correct) / max(total, 1))
         history["val_accuracy"].append(float((pred == y_va).float().mean()))
         history["val_balanced_accuracy"].append(val_score)
         if val_score > best_score:
             best_score, best_epoch, since_best = val_score, epoch + 1, 0
-            model.save_pretrained(out / "cnn")
+            best = copy.deepcopy(model)
         else:
             since_best += 1
-        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,
-                    "best_score": best_score, "best_epoch": best_epoch, "since_best": since_best,
-                    "epoch": epoch + 1, "rng": torch.get_rng_state()}, ckpt_path)
+        last = epoch + 1 == tc.epochs or (tc.patience is not None and since_best >= tc.patience)
+        if last or time.perf_counter() - saved_at >= tc.save_every_s:
+            best = _save_progress(out, model, opt, best, history=history, best_score=best_score,
+                                        best_epoch=best_epoch, since_best=since_best, epoch=epoch + 1,
+                                        rng=torch.get_rng_state())
+            saved_at = time.perf_counter()
         bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}", val_bal_acc=f"{val_score:.3f}", best=f"{best_score:.3f}")
     train_s = time.perf_counter() - t_train
 
-    chosen = MelCNN.from_pretrained(out / "cnn").to(tc.device)
+    chosen = MelCNN.from_pretrained(out / "cnn").to(device)
     last_epoch = history["epoch"][-1] if history["epoch"] else 0
     cnn = {"selected": {"epoch": best_epoch, "rule": SELECTION, "val": brief(scored(chosen, x_va, y_va, names))},
            "last_epoch": {"epoch": last_epoch, "val": brief(scored(model, x_va, y_va, names))}}
@@ -322,7 +361,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         "chance": chance_metrics(y_tr.cpu().numpy(), y_te.numpy(), names),
         "best_epoch": best_epoch, "epochs": tc.epochs, "epochs_run": last_epoch, "stopped_early": stopped_early,
         "patience": tc.patience, "augment": tc.augment, "balance": tc.balance,
-        "dataset": str(ds.root), "label_key": model_cfg.label_key,
+        "dataset": str(ds.root), "label_key": model_cfg.label_key, "device": describe_device(device),
         "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2),
         "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 and train_windows else None})
     (out / "history.json").write_text(json.dumps(history, indent=1))

@@ -56,7 +56,8 @@ def test_resume_continues(demos, tmp_path, cache):
     kw = dict(batch_size=4, num_workers=0, log_every=2, cache_in_memory=cache)
     train_act(demos, run, ACTTrainConfig(preset="small", steps=4, **kw), progress=False)
     r = train_act(demos, run, ACTTrainConfig(preset="small", steps=8, **kw), resume=True, progress=False)
-    assert r["steps"] == 8 and r["cached_in_memory"] is cache
+    assert r["steps"] == 8 and r["cached_in_memory"] is cache and r["device"] == "cpu"
+    assert json.loads((run / "train_config.json").read_text())["train"]["device"] == "cpu"
     assert json.loads((run / "history.json").read_text())["step"] == [2, 4, 6, 8]
 
 

@@ -111,6 +111,8 @@ def test_resume_continues_from_checkpoint(tone_dataset, tmp_path):
     train_melcnn(tone_dataset.root, run, train_cfg=TrainConfig(epochs=4, **tc), resume=True, progress=False)
     history = json.loads((run / "history.json").read_text())
     assert history["epoch"] == [1, 2, 3, 4]
+    assert json.loads((run / "train_config.json").read_text())["train"]["device"] == "cpu"  # no GPU asked for
+    assert json.loads((run / "metrics.json").read_text())["device"] == {"device": "cpu", "mixed_precision": None}
 
 
 def test_window_split_reported(tone_dataset, tmp_path):

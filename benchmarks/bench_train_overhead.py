@@ -1,0 +1,232 @@
+"""What the trainers spend between steps: each trainer's rate next to its model-only rate, in one run.
+
+    python benchmarks/bench_train_overhead.py [--act-steps 300] [--act-episodes 4] [--melcnn-epochs 20]
+        [--takes-per-class 12] [--repeats 3] [--only act|melcnn] [--device cpu]
+
+Three trainings, each measured twice per repeat, alternating, in this process:
+
+* ``act``: ``train_act`` on the sound-sorting preset (``--act-steps`` steps, the in-memory frame cache,
+  motion oversampling, logging, checkpoints, progress bar) against the model-only loop: the same model,
+  optimiser, gradient clipping and lr schedule on batches drawn and normalised beforehand and held in
+  memory, without loader, logging or checkpoints. Demos: ``--act-episodes`` scripted sound-sorting
+  episodes (seed 0).
+* ``melcnn default``: ``train_melcnn`` with the default recipe (waveform augmentation and a log-Mel per
+  batch, validation and a checkpoint per epoch, early stopping) against the model-only loop on the
+  same training windows' log-Mel features, cached (what the model itself costs per window).
+* ``melcnn paper``: the paper recipe (cached features, no augmentation), the same comparison.
+
+Mel-CNN data: ``miccheck synth materials --takes-per-class N --seed 0``. Rates: ACT steps/s, Mel-CNN
+training windows/s (``train_result.json`` / ``metrics.json`` of the trainer). The ratio is trainer /
+model-only per repeat (target >= 0.90). Writes ``benchmarks/results/train_overhead.json`` (command,
+seeds, commit, date, machine, load average before/after). Other work on the cores moves both rates:
+read the ratios, and the load average.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from miccheck_data.openmp import set_openmp_wait_policy  # noqa: E402
+
+set_openmp_wait_policy(None)  # as `miccheck train act`: torch's threads own the cores
+
+from benchmarks.reproduce_act_preset import machine  # noqa: E402
+
+
+def act_model_only(dataset, tc, steps: int) -> float:
+    """Steps/s of ACT's forward, backward, clipping and AdamW step alone, on pre-drawn normalised batches."""
+    import torch
+
+    from miccheck_data.views import InMemoryFrames
+    from miccheck_models.act.frontend import policy_frames
+    from miccheck_models.act.model import ACT, make_optimizer
+    from miccheck_models.act.normalize import ACTNormalizer
+    from miccheck_models.act.train import build_config, lr_factor, resolve_device
+
+    tc = tc.resolved()
+    device = resolve_device(tc.device)
+    if device.type == "cpu":
+        torch.set_num_threads(os.cpu_count() or 1)  # as train_act with the frames cached
+    config = build_config(dataset, tc)
+    view = policy_frames(dataset, config)
+    normalizer = ACTNormalizer(config, view.stats()).to(device)
+    frames = InMemoryFrames(view, num_workers=tc.num_workers, progress=False)
+    gen = torch.Generator().manual_seed(tc.seed)
+    batches = [normalizer({k: v.to(device) for k, v in b.items()})
+               for b, _ in zip(frames.batches(tc.batch_size, generator=gen), range(min(steps, 32)))]
+    torch.manual_seed(tc.seed)
+    model = ACT(config).to(device)
+    opt = make_optimizer(model, config)
+    base = [g["lr"] for g in opt.param_groups]
+    model.train()
+    t0 = time.perf_counter()
+    for step in range(steps):
+        loss, _ = model.compute_loss(batches[step % len(batches)])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
+        for g, b in zip(opt.param_groups, base):
+            g["lr"] = b * lr_factor(step, config, tc.steps)
+        opt.step()
+    _sync(device)
+    return steps / (time.perf_counter() - t0)
+
+
+def act_trainer(dataset, out: Path, tc) -> float:
+    from miccheck_models.act.train import train_act
+
+    return train_act(dataset, out, tc, progress=True)["steps_per_s"]
+
+
+def melcnn_model_only(dataset, tc, model_overrides: dict) -> float:
+    """Training windows/s of the Mel-CNN's forward, loss, backward and Adam step alone, on the training
+    windows' cached log-Mel features (batches gathered beforehand), as many epochs as ``tc.epochs``."""
+    import torch
+
+    from miccheck_data import Dataset
+    from miccheck_models.melcnn.model import MelCNN
+    from miccheck_models.melcnn.train import (_soft_cross_entropy, compute_features, make_view, model_config_for,
+                                               resolve_device)
+
+    device = resolve_device(tc.device)
+    ds = Dataset.open(dataset)
+    cfg = model_config_for(ds, label_key=tc.label_key, **model_overrides)
+    view = make_view(ds, cfg, clip=tc.clip)
+    cfg.class_names = list(view.classes)
+    k = len(cfg.class_names)
+    split = view.split(tc.split, dataset=ds, **tc.split_kwargs())
+    torch.manual_seed(tc.seed)
+    model = MelCNN(cfg).to(device)
+    x, y = compute_features(model, view, split.train, num_workers=tc.num_workers)
+    model.frontend.norm.fit([x])
+    x, y = x.to(device), y.to(device)
+    gen = torch.Generator().manual_seed(tc.seed)
+    epoch = [i for i in torch.randperm(len(x), generator=gen).split(tc.batch_size) if len(i) > 1]
+    batches = [(x[i], torch.nn.functional.one_hot(y[i], k).float()) for i in epoch]
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    model.train()
+    windows = 0
+    t0 = time.perf_counter()
+    for _ in range(tc.epochs):
+        for feats, target in batches:
+            loss = _soft_cross_entropy(model.classify_features(model.frontend.norm(feats)), target, None)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            windows += len(feats)
+    _sync(device)
+    return windows / (time.perf_counter() - t0)
+
+
+def melcnn_trainer(dataset, out: Path, tc, model_overrides: dict) -> float:
+    from miccheck_models.melcnn.train import model_config_for, train_melcnn
+
+    cfg = model_config_for(dataset, label_key=tc.label_key, **model_overrides)
+    return train_melcnn(dataset, out, train_cfg=tc, model_cfg=cfg, progress=True)["train_windows_per_s"]
+
+
+def _sync(device) -> None:
+    import torch
+
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def summary(pairs: list[tuple[float, float]], unit: str) -> dict:
+    """Model-only and trainer rates per repeat, and their ratio (median, min, max)."""
+    ratios = [t / m for m, t in pairs]
+    return {"unit": unit, "model_only": [round(m, 2) for m, _ in pairs], "trainer": [round(t, 2) for _, t in pairs],
+            "ratio": [round(r, 3) for r in ratios], "ratio_median": round(statistics.median(ratios), 3),
+            "ratio_min": round(min(ratios), 3), "ratio_max": round(max(ratios), 3)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--act-steps", type=int, default=300)
+    ap.add_argument("--act-episodes", type=int, default=4)
+    ap.add_argument("--melcnn-epochs", type=int, default=20)
+    ap.add_argument("--takes-per-class", type=int, default=12)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--only", choices=("act", "melcnn"))
+    ap.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
+    ap.add_argument("--data", type=Path, default=ROOT / "runs" / "train_overhead", help="where the data sets are made")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+
+    from miccheck_data import Dataset
+    from miccheck_data.cli import main as miccheck
+    from miccheck_models.act.train import ACTTrainConfig, resolve_device
+    from miccheck_models.melcnn.recipes import recipe
+
+    device = str(resolve_device(args.device))
+    demos, materials = args.data / f"demos{args.act_episodes}", args.data / f"materials{args.takes_per_class}"
+    if args.only != "melcnn" and not Dataset.is_dataset(demos):
+        from recorders.sim.sound_sorting import write_demonstrations
+
+        write_demonstrations(demos, episodes=args.act_episodes, seed=0)
+    if args.only != "act" and not Dataset.is_dataset(materials):
+        miccheck(["synth", "materials", str(materials), "--seed", "0", "--takes-per-class", str(args.takes_per_class)])
+
+    load_before = os.getloadavg()
+    print(f"load average before: {load_before}; device {device}", flush=True)
+    runs = {}
+    if args.only != "melcnn":
+        act_tc = ACTTrainConfig.from_preset("sound-sorting", steps=args.act_steps, device=device)
+        runs["act sound-sorting"] = ("steps/s", lambda: act_model_only(demos, act_tc, args.act_steps),
+                                     lambda out: act_trainer(demos, out, act_tc))
+    if args.only != "act":
+        for name in ("default", "paper"):
+            tc, overrides = recipe(name, train={"epochs": args.melcnn_epochs, "device": device})
+            runs[f"melcnn {name}"] = ("windows/s", lambda tc=tc, o=overrides: melcnn_model_only(materials, tc, o),
+                                      lambda out, tc=tc, o=overrides: melcnn_trainer(materials, out, tc, o))
+    figures = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, (unit, model_only, trainer) in runs.items():
+            pairs = []
+            for r in range(args.repeats):
+                m = model_only()
+                t = trainer(Path(tmp) / f"{name.replace(' ', '_')}_{r}")
+                pairs.append((m, t))
+                print(f"{name:<18s} repeat {r}: model-only {m:8.2f} {unit}, trainer {t:8.2f} {unit}, "
+                      f"ratio {t / m:.3f}  (load {os.getloadavg()[0]:.2f})", flush=True)
+            figures[name] = summary(pairs, unit)
+    load_after = os.getloadavg()
+    print()
+    for name, f in figures.items():
+        print(f"{name:<18s} trainer / model-only {f['ratio_median']:.3f} (min {f['ratio_min']:.3f}, "
+              f"max {f['ratio_max']:.3f}, {args.repeats} repeats); target >= 0.90")
+    print(f"load average after: {load_after}")
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
+    result = {
+        "name": "train_overhead", "kind": "train_overhead",
+        "command": " ".join(["python", "benchmarks/bench_train_overhead.py", *(argv if argv is not None else sys.argv[1:])]),
+        "seeds": {"act_demos": 0, "materials": 0, "training": 0}, "device": device,
+        "act": {"preset": "sound-sorting", "episodes": args.act_episodes, "steps": args.act_steps},
+        "melcnn": {"takes_per_class": args.takes_per_class, "epochs": args.melcnn_epochs},
+        "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(), "load_average_before": load_before, "load_average_after": load_after,
+        "target_ratio": 0.9, "figures": figures,
+    }
+    args.results.mkdir(parents=True, exist_ok=True)
+    path = args.results / "train_overhead.json"
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"results: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
