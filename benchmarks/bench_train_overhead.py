@@ -3,7 +3,7 @@
     python benchmarks/bench_train_overhead.py [--act-steps 300] [--act-episodes 4] [--melcnn-epochs 20]
         [--takes-per-class 12] [--repeats 3] [--only act|melcnn] [--device cpu]
 
-Three trainings, each measured twice per repeat, alternating, in this process:
+Three trainings, each measured against its model-only loop per repeat, alternating, in this process:
 
 * ``act``: ``train_act`` on the sound-sorting preset (``--act-steps`` steps, the in-memory frame cache,
   motion oversampling, logging, checkpoints, progress bar) against the model-only loop: the same model,
@@ -11,13 +11,18 @@ Three trainings, each measured twice per repeat, alternating, in this process:
   memory, without loader, logging or checkpoints. Demos: ``--act-episodes`` scripted sound-sorting
   episodes (seed 0).
 * ``melcnn default``: ``train_melcnn`` with the default recipe (waveform augmentation and a log-Mel per
-  batch, validation and a checkpoint per epoch, early stopping) against the model-only loop on the
-  same training windows' log-Mel features, cached (what the model itself costs per window).
-* ``melcnn paper``: the paper recipe (cached features, no augmentation), the same comparison.
+  batch, validation per epoch, early stopping) against the model-only loop on the same training windows
+  as float waveforms in memory (the model's log-Mel front end per batch, as ``MelCNN.forward``: the
+  reference of the target), and beside it the model on cached log-Mel features (``ratio_features``:
+  what the per-batch front end costs on top).
+* ``melcnn paper``: the paper recipe (cached features, no augmentation) against the model on the cached
+  features.
 
 Mel-CNN data: ``miccheck synth materials --takes-per-class N --seed 0``. Rates: ACT steps/s, Mel-CNN
 training windows/s (``train_result.json`` / ``metrics.json`` of the trainer). The ratio is trainer /
-model-only per repeat (target >= 0.90). Writes ``benchmarks/results/train_overhead.json`` (command,
+model-only per repeat (target >= 0.90), by elapsed time and by this process's CPU time (steadier
+when other processes share the cores; run with ``OMP_WAIT_POLICY=PASSIVE`` then, so that waiting
+threads do not spin and count as work). Writes ``benchmarks/results/train_overhead.json`` (command,
 seeds, commit, date, machine, load average before/after). Other work on the cores moves both rates:
 read the ratios, and the load average.
 """
@@ -71,7 +76,7 @@ def act_model_only(dataset, tc, steps: int) -> float:
     opt = make_optimizer(model, config)
     base = [g["lr"] for g in opt.param_groups]
     model.train()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for step in range(steps):
         loss, _ = model.compute_loss(batches[step % len(batches)])
         opt.zero_grad(set_to_none=True)
@@ -81,24 +86,28 @@ def act_model_only(dataset, tc, steps: int) -> float:
             g["lr"] = b * lr_factor(step, config, tc.steps)
         opt.step()
     _sync(device)
-    return steps / (time.perf_counter() - t0)
+    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
 
 
 def act_trainer(dataset, out: Path, tc) -> float:
     from miccheck_models.act.train import train_act
 
-    return train_act(dataset, out, tc, progress=True)["steps_per_s"]
+    r = train_act(dataset, out, tc, progress=True)
+    return r["steps_per_s"], r["steps"] / r["cpu_seconds"]
 
 
-def melcnn_model_only(dataset, tc, model_overrides: dict) -> float:
+def melcnn_model_only(dataset, tc, model_overrides: dict, waveforms: bool = False) -> float:
     """Training windows/s of the Mel-CNN's forward, loss, backward and Adam step alone, on the training
-    windows' cached log-Mel features (batches gathered beforehand), as many epochs as ``tc.epochs``."""
+    windows' cached log-Mel features (batches gathered beforehand), as many epochs as ``tc.epochs``.
+    ``waveforms``: the model from float waveforms instead (its log-Mel front end per batch, as
+    ``MelCNN.forward``): what the model costs when each batch is a new waveform (augmentation)."""
     import torch
 
     from miccheck_data import Dataset
+    from miccheck_data.features import mono_float
     from miccheck_models.melcnn.model import MelCNN
-    from miccheck_models.melcnn.train import (_soft_cross_entropy, compute_features, make_view, model_config_for,
-                                               resolve_device)
+    from miccheck_models.melcnn.train import (_soft_cross_entropy, compute_features, load_waveforms, make_view,
+                                               model_config_for, resolve_device)
 
     device = resolve_device(tc.device)
     ds = Dataset.open(dataset)
@@ -114,27 +123,35 @@ def melcnn_model_only(dataset, tc, model_overrides: dict) -> float:
     x, y = x.to(device), y.to(device)
     gen = torch.Generator().manual_seed(tc.seed)
     epoch = [i for i in torch.randperm(len(x), generator=gen).split(tc.batch_size) if len(i) > 1]
-    batches = [(x[i], torch.nn.functional.one_hot(y[i], k).float()) for i in epoch]
+    if waveforms:
+        waves = mono_float(load_waveforms(view, split.train, num_workers=tc.num_workers)[0]).to(device)
+        batches = [(waves[i], torch.nn.functional.one_hot(y[i], k).float()) for i in epoch]
+    else:
+        batches = [(x[i], torch.nn.functional.one_hot(y[i], k).float()) for i in epoch]
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     model.train()
     windows = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(tc.epochs):
         for feats, target in batches:
+            if waveforms:
+                with torch.no_grad():
+                    feats = model.frontend.logmel_of(feats)
             loss = _soft_cross_entropy(model.classify_features(model.frontend.norm(feats)), target, None)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             windows += len(feats)
     _sync(device)
-    return windows / (time.perf_counter() - t0)
+    return windows / (time.perf_counter() - t0), windows / (time.process_time() - c0)
 
 
 def melcnn_trainer(dataset, out: Path, tc, model_overrides: dict) -> float:
     from miccheck_models.melcnn.train import model_config_for, train_melcnn
 
     cfg = model_config_for(dataset, label_key=tc.label_key, **model_overrides)
-    return train_melcnn(dataset, out, train_cfg=tc, model_cfg=cfg, progress=True)["train_windows_per_s"]
+    m = train_melcnn(dataset, out, train_cfg=tc, model_cfg=cfg, progress=True)
+    return m["train_windows_per_s"], m["train_windows_per_s"] * m["train_seconds"] / m["train_cpu_seconds"]
 
 
 def _sync(device) -> None:
@@ -144,12 +161,24 @@ def _sync(device) -> None:
         torch.cuda.synchronize(device)
 
 
-def summary(pairs: list[tuple[float, float]], unit: str) -> dict:
-    """Model-only and trainer rates per repeat, and their ratio (median, min, max)."""
-    ratios = [t / m for m, t in pairs]
-    return {"unit": unit, "model_only": [round(m, 2) for m, _ in pairs], "trainer": [round(t, 2) for _, t in pairs],
-            "ratio": [round(r, 3) for r in ratios], "ratio_median": round(statistics.median(ratios), 3),
-            "ratio_min": round(min(ratios), 3), "ratio_max": round(max(ratios), 3)}
+def summary(rows: list[dict], unit: str, reference: str) -> dict:
+    """Each rate per repeat (``rows``: {"trainer": (wall, cpu), <model-only name>: (wall, cpu), ...}; wall:
+    per second of elapsed time, cpu: per CPU second of this process) and trainer / each model-only rate
+    per repeat with median, min and max; ``reference``: the model-only rate the target is on."""
+    out = {"unit": unit, "reference": reference}
+    for name in rows[0]:
+        out[name] = [round(r[name][0], 2) for r in rows]
+        out[name + "_per_cpu_s"] = [round(r[name][1], 2) for r in rows]
+    for name in rows[0]:
+        if name == "trainer":
+            continue
+        for clock, i in (("", 0), ("_cpu", 1)):
+            ratios = [r["trainer"][i] / r[name][i] for r in rows]
+            key = "ratio" + ("" if name == reference else "_" + name.removeprefix("model_only_")) + clock
+            out[key] = [round(q, 3) for q in ratios]
+            out[key + "_median"] = round(statistics.median(ratios), 3)
+            out[key + "_min"], out[key + "_max"] = round(min(ratios), 3), round(max(ratios), 3)
+    return out
 
 
 def main(argv=None) -> int:
@@ -181,32 +210,38 @@ def main(argv=None) -> int:
 
     load_before = os.getloadavg()
     print(f"load average before: {load_before}; device {device}", flush=True)
+    # name -> (unit, the model-only rates to measure (the first is the target's reference), trainer)
     runs = {}
     if args.only != "melcnn":
         act_tc = ACTTrainConfig.from_preset("sound-sorting", steps=args.act_steps, device=device)
-        runs["act sound-sorting"] = ("steps/s", lambda: act_model_only(demos, act_tc, args.act_steps),
+        runs["act sound-sorting"] = ("steps/s", {"model_only": lambda: act_model_only(demos, act_tc, args.act_steps)},
                                      lambda out: act_trainer(demos, out, act_tc))
     if args.only != "act":
         for name in ("default", "paper"):
-            tc, overrides = recipe(name, train={"epochs": args.melcnn_epochs, "device": device})
-            runs[f"melcnn {name}"] = ("windows/s", lambda tc=tc, o=overrides: melcnn_model_only(materials, tc, o),
-                                      lambda out, tc=tc, o=overrides: melcnn_trainer(materials, out, tc, o))
+            tc, o = recipe(name, train={"epochs": args.melcnn_epochs, "device": device})
+            only = {"model_only": lambda tc=tc, o=o: melcnn_model_only(materials, tc, o, waveforms=tc.augment)}
+            if tc.augment:  # also against the model on cached features: what the per-batch log-Mel costs
+                only["model_only_features"] = lambda tc=tc, o=o: melcnn_model_only(materials, tc, o)
+            runs[f"melcnn {name}"] = ("windows/s", only, lambda out, tc=tc, o=o: melcnn_trainer(materials, out, tc, o))
     figures = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, (unit, model_only, trainer) in runs.items():
-            pairs = []
+            rows = []
             for r in range(args.repeats):
-                m = model_only()
-                t = trainer(Path(tmp) / f"{name.replace(' ', '_')}_{r}")
-                pairs.append((m, t))
-                print(f"{name:<18s} repeat {r}: model-only {m:8.2f} {unit}, trainer {t:8.2f} {unit}, "
-                      f"ratio {t / m:.3f}  (load {os.getloadavg()[0]:.2f})", flush=True)
-            figures[name] = summary(pairs, unit)
+                row = {key: fn() for key, fn in model_only.items()}
+                row["trainer"] = trainer(Path(tmp) / f"{name.replace(' ', '_')}_{r}")
+                rows.append(row)
+                print(f"{name:<18s} repeat {r}: " + ", ".join(f"{k} {w:.2f} ({c:.2f}/cpu-s)" for k, (w, c) in row.items())
+                      + f" {unit}; trainer / model-only {row['trainer'][0] / row['model_only'][0]:.3f} "
+                        f"(per CPU second {row['trainer'][1] / row['model_only'][1]:.3f}; load {os.getloadavg()[0]:.2f})",
+                      flush=True)
+            figures[name] = summary(rows, unit, "model_only")
     load_after = os.getloadavg()
     print()
     for name, f in figures.items():
         print(f"{name:<18s} trainer / model-only {f['ratio_median']:.3f} (min {f['ratio_min']:.3f}, "
-              f"max {f['ratio_max']:.3f}, {args.repeats} repeats); target >= 0.90")
+              f"max {f['ratio_max']:.3f}, {args.repeats} repeats); per CPU second {f['ratio_cpu_median']:.3f} "
+              f"({f['ratio_cpu_min']:.3f}-{f['ratio_cpu_max']:.3f}); target >= 0.90")
     print(f"load average after: {load_after}")
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -217,6 +218,30 @@ def _sim_speed_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _train_overhead_section(results: list[dict]) -> str:
+    """Trainer against model-only rate (``bench_train_overhead.py``)."""
+    results = [r for r in results if r.get("kind") == "train_overhead"]
+    if not results:
+        return ""
+    rows = ["## Training: the trainer's rate against the model's own", "",
+            "Each trainer (`train_act`, `train_melcnn`) against the same model and optimiser step on batches already "
+            "in memory (no loader, logging, validation or checkpoints), alternating in one process; ratio = "
+            "trainer / model-only, median [min, max] over the repeats, by elapsed time and per CPU second of the "
+            "process (steadier when other work shares the cores). Target: at least 0.90.", "",
+            "| result | training | device | model-only | trainer | ratio (wall) | ratio (CPU) | command | commit | "
+            "date | load avg |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for name, f in r["figures"].items():
+            rate = lambda key: f"{statistics.median(f[key]):.2f} {f['unit']}"  # noqa: E731
+            extra = (f"; on cached features {f['ratio_features_median']:.3f} [{f['ratio_features_min']:.3f}, "
+                     f"{f['ratio_features_max']:.3f}]") if "ratio_features_median" in f else ""
+            rows.append(f"| `{r['name']}` | {name} | {r['device']} | {rate('model_only')} | {rate('trainer')} | "
+                        f"{f['ratio_median']:.3f} [{f['ratio_min']:.3f}, {f['ratio_max']:.3f}]{extra} | "
+                        f"{f['ratio_cpu_median']:.3f} [{f['ratio_cpu_min']:.3f}, {f['ratio_cpu_max']:.3f}] | "
+                        f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -226,7 +251,7 @@ def render() -> str:
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
-            + _listen_section(results) + _sim_speed_section(results))
+            + _listen_section(results) + _sim_speed_section(results) + _train_overhead_section(results))
 
 
 def main(argv=None) -> int:

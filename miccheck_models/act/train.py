@@ -222,7 +222,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         (out / "train_config.json").write_text(json.dumps(record, indent=1))
     bar = progress_bar(total=tc.steps, initial=step, desc=f"train act ({'vision+audio' if tc.use_audio else 'vision only'})",
                        unit="step", disable=not progress or rank != 0)
-    t0, steps_run = time.perf_counter(), 0
+    t0, c0, steps_run = time.perf_counter(), time.process_time(), 0
     epoch = 0
     running, running_loss = [], torch.zeros((), device=device)  # the loss is summed on the device
     ddp.train()  # _save puts the model back in training mode
@@ -266,8 +266,8 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                 _save(out, model, config, normalizer, opt, history, step)
         epoch += 1
     bar.close()
-    elapsed = time.perf_counter() - t0
-    result = {"steps": step, "seconds": round(elapsed, 1), "cached_in_memory": bool(cache), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
+    elapsed, cpu_s = time.perf_counter() - t0, time.process_time() - c0  # CPU: every thread of this process
+    result = {"steps": step, "seconds": round(elapsed, 1), "cpu_seconds": round(cpu_s, 1), "cached_in_memory": bool(cache), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
               "final_loss": history["loss"][-1] if history["loss"] else None, "world_size": world,
               **describe_device(device, amp)}
     if rank == 0:

@@ -35,23 +35,39 @@ class WaveAugment:
         dev = x.device  # ``gen`` must be a generator of this device
         u = lambda *shape: torch.rand(*shape, generator=gen, device=dev)  # noqa: E731
         shift = ((u(b) * 2 - 1) * self.max_shift * n).long()
-        # Every row rolled by its own shift in one gather (torch.roll's out[j] = x[(j - shift) % n]).
-        index = (torch.arange(n, device=dev) - shift[:, None]) % n  # (B, N)
-        out = x.gather(-1, index[:, None, :].expand(-1, x.shape[1], -1))
-        out = out * (10 ** ((u(b, 1, 1) * 2 - 1) * self.gain_db / 20))
+        out = _roll_rows(x, shift)
+        out *= 10 ** ((u(b, 1, 1) * 2 - 1) * self.gain_db / 20)
         if self.mix_p > 0 and b > 1:
             partner = torch.randperm(b, generator=gen, device=dev)
             lam = _beta(self.mix_alpha, b, gen, dev)
             lam = torch.maximum(lam, 1 - lam)
             lam = torch.where(u(b) < self.mix_p, lam, torch.ones(b, device=dev))
-            out = lam[:, None, None] * out + (1 - lam[:, None, None]) * out[partner]
+            # Only the mixed rows are touched (a mix_p share of the batch), from the unmixed batch.
+            rows = (lam < 1).nonzero().flatten()
+            out[rows] = torch.lerp(out[rows], out[partner[rows]], (1 - lam[rows])[:, None, None])
             target = lam[:, None] * target + (1 - lam[:, None]) * target[partner]
         if self.noise_p > 0:
-            rms = out.pow(2).mean(dim=(1, 2), keepdim=True).sqrt().clamp(min=1e-5)
-            snr = self.snr_db[0] + u(b, 1, 1) * (self.snr_db[1] - self.snr_db[0])
-            noise = torch.randn(out.shape, generator=gen, device=dev) * rms * 10 ** (-snr / 20)
-            out = out + noise * (u(b, 1, 1) < self.noise_p)
-        return out.clamp(-1.0, 1.0), target
+            rows = (u(b) < self.noise_p).nonzero().flatten()  # noise drawn for these rows only
+            rms = torch.linalg.vector_norm(out[rows], dim=(1, 2), keepdim=True).div_((out.shape[1] * n) ** 0.5)
+            snr = self.snr_db[0] + u(len(rows), 1, 1) * (self.snr_db[1] - self.snr_db[0])
+            noise = torch.randn((len(rows), *out.shape[1:]), generator=gen, device=dev)
+            out[rows] += noise * (rms.clamp(min=1e-5) * 10 ** (-snr / 20))
+        return out.clamp_(-1.0, 1.0), target
+
+
+def _roll_rows(x: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+    """``x`` (B, C, N) with row i circularly shifted by ``shift[i]`` samples (``torch.roll`` per row). On the
+    CPU as two slice copies per row (memory-copy speed; one gather with an index tensor measured 5x
+    slower); on a GPU as one gather (no host sync per row)."""
+    n = x.shape[-1]
+    if x.device.type != "cpu":
+        index = (torch.arange(n, device=x.device) - shift[:, None]) % n  # torch.roll: out[j] = x[(j - s) % n]
+        return x.gather(-1, index[:, None, :].expand(-1, x.shape[1], -1))
+    out = torch.empty_like(x)
+    for i, s in enumerate((shift % n).tolist()):
+        out[i, :, s:] = x[i, :, :n - s]
+        out[i, :, :s] = x[i, :, n - s:]
+    return out
 
 
 def _beta(alpha: float, n: int, gen: torch.Generator, device: torch.device | str = "cpu") -> torch.Tensor:

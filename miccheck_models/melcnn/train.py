@@ -283,7 +283,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     n = len(x_tr)
     best, saved_at = None, time.perf_counter()  # the best epoch's model while not yet written
     train_windows, stopped_early = 0, False
-    t_train = time.perf_counter()
+    t_train, c_train = time.perf_counter(), time.process_time()
     bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
     for epoch in bar:
         if tc.patience is not None and since_best >= tc.patience:
@@ -333,7 +333,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
                                         rng=torch.get_rng_state())
             saved_at = time.perf_counter()
         bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}", val_bal_acc=f"{val_score:.3f}", best=f"{best_score:.3f}")
-    train_s = time.perf_counter() - t_train
+    train_s, train_cpu_s = time.perf_counter() - t_train, time.process_time() - c_train
 
     chosen = MelCNN.from_pretrained(out / "cnn").to(device)
     last_epoch = history["epoch"][-1] if history["epoch"] else 0
@@ -362,7 +362,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         "best_epoch": best_epoch, "epochs": tc.epochs, "epochs_run": last_epoch, "stopped_early": stopped_early,
         "patience": tc.patience, "augment": tc.augment, "balance": tc.balance,
         "dataset": str(ds.root), "label_key": model_cfg.label_key, "device": describe_device(device),
-        "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2),
+        "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2), "train_cpu_seconds": round(train_cpu_s, 2),
         "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 and train_windows else None})
     (out / "history.json").write_text(json.dumps(history, indent=1))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
