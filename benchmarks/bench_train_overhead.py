@@ -151,7 +151,8 @@ def melcnn_trainer(dataset, out: Path, tc, model_overrides: dict) -> float:
 
     cfg = model_config_for(dataset, label_key=tc.label_key, **model_overrides)
     m = train_melcnn(dataset, out, train_cfg=tc, model_cfg=cfg, progress=True)
-    return m["train_windows_per_s"], m["train_windows_per_s"] * m["train_seconds"] / m["train_cpu_seconds"]
+    return (m["train_windows_per_s"], m["train_windows_per_s"] * m["train_seconds"] / m["train_cpu_seconds"],
+            m["validation_seconds"] / m["train_seconds"])  # the share of the per-epoch validation
 
 
 def _sync(device) -> None:
@@ -169,6 +170,8 @@ def summary(rows: list[dict], unit: str, reference: str) -> dict:
     for name in rows[0]:
         out[name] = [round(r[name][0], 2) for r in rows]
         out[name + "_per_cpu_s"] = [round(r[name][1], 2) for r in rows]
+    if len(rows[0]["trainer"]) > 2:
+        out["trainer_validation_share"] = [round(r["trainer"][2], 3) for r in rows]
     for name in rows[0]:
         if name == "trainer":
             continue
@@ -231,9 +234,10 @@ def main(argv=None) -> int:
                 row = {key: fn() for key, fn in model_only.items()}
                 row["trainer"] = trainer(Path(tmp) / f"{name.replace(' ', '_')}_{r}")
                 rows.append(row)
-                print(f"{name:<18s} repeat {r}: " + ", ".join(f"{k} {w:.2f} ({c:.2f}/cpu-s)" for k, (w, c) in row.items())
+                print(f"{name:<18s} repeat {r}: " + ", ".join(f"{k} {v[0]:.2f} ({v[1]:.2f}/cpu-s)" for k, v in row.items())
                       + f" {unit}; trainer / model-only {row['trainer'][0] / row['model_only'][0]:.3f} "
-                        f"(per CPU second {row['trainer'][1] / row['model_only'][1]:.3f}; load {os.getloadavg()[0]:.2f})",
+                        f"(per CPU second {row['trainer'][1] / row['model_only'][1]:.3f}; load {os.getloadavg()[0]:.2f})"
+                      + (f"; validation {row['trainer'][2]:.1%} of the trainer's time" if len(row["trainer"]) > 2 else ""),
                       flush=True)
             figures[name] = summary(rows, unit, "model_only")
     load_after = os.getloadavg()

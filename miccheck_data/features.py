@@ -143,7 +143,8 @@ class LogMel(nn.Module):
 
 def mono_float(waveform: torch.Tensor) -> torch.Tensor:
     """int16 or float (..., channels, samples) -> float32 (..., 1, samples): int16 scaled to [-1, 1),
-    channels averaged (a single pin mic is mono; a stereo file still works)."""
+    channels averaged (a single pin mic is mono; a stereo file still works). A float32 mono input is
+    returned itself, not a copy."""
     x = waveform.to(torch.float32)
     if waveform.dtype == torch.int16:
         x = x * (1 / 32768)  # exact: a power of two

@@ -282,7 +282,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     aug_gen = gen if device.type == "cpu" else torch.Generator(device).manual_seed(tc.seed + start_epoch)
     n = len(x_tr)
     best, saved_at = None, time.perf_counter()  # the best epoch's model while not yet written
-    train_windows, stopped_early = 0, False
+    train_windows, stopped_early, val_s = 0, False, 0.0
     t_train, c_train = time.perf_counter(), time.process_time()
     bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
     for epoch in bar:
@@ -312,6 +312,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             correct += (logits.detach().argmax(-1) == y_tr[idx]).sum()
             total += len(idx)
         train_windows += total
+        t_val = time.perf_counter()
         probs = predict(model, x_va)
         pred = probs.argmax(-1)
         val_score = balanced_accuracy(y_va, pred, k)
@@ -321,6 +322,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         history["train_accuracy"].append(int(correct) / max(total, 1))
         history["val_accuracy"].append(float((pred == y_va).float().mean()))
         history["val_balanced_accuracy"].append(val_score)
+        val_s += time.perf_counter() - t_val
         if val_score > best_score:
             best_score, best_epoch, since_best = val_score, epoch + 1, 0
             best = copy.deepcopy(model)
@@ -345,7 +347,8 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     shipped, best_test = "cnn", test_chosen
     linear = None
     if tc.baseline:
-        lin, info = fit_linear(model_cfg, chosen.frontend, x_tr.cpu(), y_tr.cpu(), x_va.cpu(), y_va.cpu(), balance=tc.balance)
+        # The baseline fits on the CPU (L-BFGS on a few hundred statistics vectors).
+        lin, info = fit_linear(model_cfg, copy.deepcopy(chosen.frontend).cpu(), x_tr.cpu(), y_tr.cpu(), x_va.cpu(), y_va.cpu(), balance=tc.balance)
         lin.save_pretrained(out / "linear")
         test_lin = scored(lin, x_te, y_te, names)
         linear = {"features": "per-band mean and std of the log-Mel over the window", "model": "logistic regression",
@@ -363,6 +366,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         "patience": tc.patience, "augment": tc.augment, "balance": tc.balance,
         "dataset": str(ds.root), "label_key": model_cfg.label_key, "device": describe_device(device),
         "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2), "train_cpu_seconds": round(train_cpu_s, 2),
+        "validation_seconds": round(val_s, 2),  # of train_seconds: the per-epoch validation
         "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 and train_windows else None})
     (out / "history.json").write_text(json.dumps(history, indent=1))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
