@@ -93,7 +93,7 @@ def act_trainer(dataset, out: Path, tc) -> float:
     from miccheck_models.act.train import train_act
 
     r = train_act(dataset, out, tc, progress=True)
-    return r["steps_per_s"], r["steps"] / r["cpu_seconds"]
+    return r["steps_per_s"], r["steps"] / r["cpu_seconds"], {"model_step_share": r["model_seconds"] / r["seconds"]}
 
 
 def melcnn_model_only(dataset, tc, model_overrides: dict, waveforms: bool = False) -> float:
@@ -152,7 +152,8 @@ def melcnn_trainer(dataset, out: Path, tc, model_overrides: dict) -> float:
     cfg = model_config_for(dataset, label_key=tc.label_key, **model_overrides)
     m = train_melcnn(dataset, out, train_cfg=tc, model_cfg=cfg, progress=True)
     return (m["train_windows_per_s"], m["train_windows_per_s"] * m["train_seconds"] / m["train_cpu_seconds"],
-            m["validation_seconds"] / m["train_seconds"])  # the share of the per-epoch validation
+            {"model_step_share": m["model_seconds"] / m["train_seconds"],  # from log-Mel: forward to Adam step
+             "validation_share": m["validation_seconds"] / m["train_seconds"]})
 
 
 def _sync(device) -> None:
@@ -163,15 +164,15 @@ def _sync(device) -> None:
 
 
 def summary(rows: list[dict], unit: str, reference: str) -> dict:
-    """Each rate per repeat (``rows``: {"trainer": (wall, cpu), <model-only name>: (wall, cpu), ...}; wall:
+    """Each rate per repeat (``rows``: {"trainer": (wall, cpu, shares), <model-only name>: (wall, cpu), ...}; wall:
     per second of elapsed time, cpu: per CPU second of this process) and trainer / each model-only rate
     per repeat with median, min and max; ``reference``: the model-only rate the target is on."""
     out = {"unit": unit, "reference": reference}
     for name in rows[0]:
         out[name] = [round(r[name][0], 2) for r in rows]
         out[name + "_per_cpu_s"] = [round(r[name][1], 2) for r in rows]
-    if len(rows[0]["trainer"]) > 2:
-        out["trainer_validation_share"] = [round(r["trainer"][2], 3) for r in rows]
+    for key in rows[0]["trainer"][2]:  # shares of the trainer's own time (its timers)
+        out["trainer_" + key] = [round(r["trainer"][2][key], 3) for r in rows]
     for name in rows[0]:
         if name == "trainer":
             continue
@@ -237,7 +238,7 @@ def main(argv=None) -> int:
                 print(f"{name:<18s} repeat {r}: " + ", ".join(f"{k} {v[0]:.2f} ({v[1]:.2f}/cpu-s)" for k, v in row.items())
                       + f" {unit}; trainer / model-only {row['trainer'][0] / row['model_only'][0]:.3f} "
                         f"(per CPU second {row['trainer'][1] / row['model_only'][1]:.3f}; load {os.getloadavg()[0]:.2f})"
-                      + (f"; validation {row['trainer'][2]:.1%} of the trainer's time" if len(row["trainer"]) > 2 else ""),
+                      + "".join(f"; {k} {v:.1%}" for k, v in row["trainer"][2].items()),
                       flush=True)
             figures[name] = summary(rows, unit, "model_only")
     load_after = os.getloadavg()

@@ -222,7 +222,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         (out / "train_config.json").write_text(json.dumps(record, indent=1))
     bar = progress_bar(total=tc.steps, initial=step, desc=f"train act ({'vision+audio' if tc.use_audio else 'vision only'})",
                        unit="step", disable=not progress or rank != 0)
-    t0, c0, steps_run = time.perf_counter(), time.process_time(), 0
+    t0, c0, steps_run, model_s = time.perf_counter(), time.process_time(), 0, 0.0
     epoch = 0
     running, running_loss = [], torch.zeros((), device=device)  # the loss is summed on the device
     ddp.train()  # _save puts the model back in training mode
@@ -237,6 +237,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                 for key in config.image_keys:
                     batch[key] = random_shift(batch[key], tc.image_shift_px, generator=shift_gen)
             batch = normalizer(batch)
+            t_step = time.perf_counter()
             with autocast(device, amp):
                 loss, parts = model.compute_loss(batch, forward=ddp)
             opt.zero_grad(set_to_none=True)
@@ -248,6 +249,7 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                 group["lr"] = base * factor
             scaler.step(opt)
             scaler.update()
+            model_s += time.perf_counter() - t_step
             step += 1
             steps_run += 1
             running_loss += loss.detach().float()
@@ -267,7 +269,10 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
         epoch += 1
     bar.close()
     elapsed, cpu_s = time.perf_counter() - t0, time.process_time() - c0  # CPU: every thread of this process
-    result = {"steps": step, "seconds": round(elapsed, 1), "cpu_seconds": round(cpu_s, 1), "cached_in_memory": bool(cache), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
+    result = {"steps": step, "seconds": round(elapsed, 1), "cpu_seconds": round(cpu_s, 1),
+              # of seconds: forward, backward, clipping and optimiser step; the rest is the trainer's own
+              # work (batches, normalising, logging, checkpoints). On cuda queued kernels blur the split.
+              "model_seconds": round(model_s, 1), "cached_in_memory": bool(cache), "steps_per_s": round(steps_run / elapsed, 3) if elapsed else None,
               "final_loss": history["loss"][-1] if history["loss"] else None, "world_size": world,
               **describe_device(device, amp)}
     if rank == 0:

@@ -282,7 +282,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     aug_gen = gen if device.type == "cpu" else torch.Generator(device).manual_seed(tc.seed + start_epoch)
     n = len(x_tr)
     best, saved_at = None, time.perf_counter()  # the best epoch's model while not yet written
-    train_windows, stopped_early, val_s = 0, False, 0.0
+    train_windows, stopped_early, val_s, model_s = 0, False, 0.0, 0.0
     t_train, c_train = time.perf_counter(), time.process_time()
     bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
     for epoch in bar:
@@ -303,11 +303,13 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
                     batch = model.frontend.logmel_of(wave)
             else:
                 batch, target = x_tr[idx], nn.functional.one_hot(y_tr[idx], k).float()
+            t_step = time.perf_counter()
             logits = model.classify_features(model.frontend.norm(batch))
             loss = _soft_cross_entropy(logits, target, weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            model_s += time.perf_counter() - t_step
             loss_sum += loss.detach() * len(idx)
             correct += (logits.detach().argmax(-1) == y_tr[idx]).sum()
             total += len(idx)
@@ -367,6 +369,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         "dataset": str(ds.root), "label_key": model_cfg.label_key, "device": describe_device(device),
         "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2), "train_cpu_seconds": round(train_cpu_s, 2),
         "validation_seconds": round(val_s, 2),  # of train_seconds: the per-epoch validation
+        "model_seconds": round(model_s, 2),  # of train_seconds: forward from log-Mel, loss, backward, Adam step
         "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 and train_windows else None})
     (out / "history.json").write_text(json.dumps(history, indent=1))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
