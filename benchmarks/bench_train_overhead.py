@@ -253,7 +253,8 @@ def main(argv=None) -> int:
                                 capture_output=True, text=True).stdout.strip())
     result = {
         "name": "train_overhead", "kind": "train_overhead",
-        "command": " ".join(["python", "benchmarks/bench_train_overhead.py", *(argv if argv is not None else sys.argv[1:])]),
+        "command": " ".join([*([f"OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']}"] if "OMP_WAIT_POLICY" in os.environ else []),
+                             "python", "benchmarks/bench_train_overhead.py", *(argv if argv is not None else sys.argv[1:])]),
         "seeds": {"act_demos": 0, "materials": 0, "training": 0}, "device": device,
         "act": {"preset": "sound-sorting", "episodes": args.act_episodes, "steps": args.act_steps},
         "melcnn": {"takes_per_class": args.takes_per_class, "epochs": args.melcnn_epochs},

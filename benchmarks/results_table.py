@@ -227,17 +227,22 @@ def _train_overhead_section(results: list[dict]) -> str:
             "Each trainer (`train_act`, `train_melcnn`) against the same model and optimiser step on batches already "
             "in memory (no loader, logging, validation or checkpoints), alternating in one process; ratio = "
             "trainer / model-only, median [min, max] over the repeats, by elapsed time and per CPU second of the "
-            "process (steadier when other work shares the cores). Target: at least 0.90.", "",
-            "| result | training | device | model-only | trainer | ratio (wall) | ratio (CPU) | command | commit | "
-            "date | load avg |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+            "process (steadier when other work shares the cores); and the trainer's own timers: the share of its "
+            "time in the model step (Mel-CNN: from log-Mel features) and in the per-epoch validation. Target: at "
+            "least 0.90.", "",
+            "| result | training | device | model-only | trainer | ratio (wall) | ratio (CPU) | trainer's time in "
+            "model step / validation | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for name, f in r["figures"].items():
             rate = lambda key: f"{statistics.median(f[key]):.2f} {f['unit']}"  # noqa: E731
             extra = (f"; on cached features {f['ratio_features_median']:.3f} [{f['ratio_features_min']:.3f}, "
                      f"{f['ratio_features_max']:.3f}]") if "ratio_features_median" in f else ""
+            shares = " / ".join(f"{statistics.median(f[k]):.1%}" if k in f else "-"
+                                for k in ("trainer_model_step_share", "trainer_validation_share"))
             rows.append(f"| `{r['name']}` | {name} | {r['device']} | {rate('model_only')} | {rate('trainer')} | "
                         f"{f['ratio_median']:.3f} [{f['ratio_min']:.3f}, {f['ratio_max']:.3f}]{extra} | "
-                        f"{f['ratio_cpu_median']:.3f} [{f['ratio_cpu_min']:.3f}, {f['ratio_cpu_max']:.3f}] | "
+                        f"{f['ratio_cpu_median']:.3f} [{f['ratio_cpu_min']:.3f}, {f['ratio_cpu_max']:.3f}] | {shares} | "
                         f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
     return "\n" + "\n".join(rows + [""])
 
