@@ -358,13 +358,7 @@ class ACT(nn.Module):
         tokens, pos, keypoints = [], [], []
         split = _STRIDE8_SPLIT[self.config.backbone]
         for key in self.config.image_keys:
-            if key not in batch:
-                raise KeyError(f"batch is missing {key!r} (camera_names={list(self.config.camera_names)})")
-            image = batch[key]
-            if image.dtype != torch.uint8 or image.dim() != 4 or image.shape[1] != 3:
-                raise ValueError(f"{key}: expected uint8 (B, 3, H, W), got {image.dtype} {tuple(image.shape)}")
-            if tuple(image.shape[-2:]) != tuple(self.config.image_size):
-                raise ValueError(f"{key}: expected H, W = {self.config.image_size}, got {tuple(image.shape[-2:])}")
+            image = self.camera_image(batch, key)
             x = (image.float() / 255.0 - self.image_mean) / self.image_std
             if self.config.n_image_keypoints:
                 mid = self.backbone[:split](x)  # stride 8
@@ -377,6 +371,17 @@ class ACT(nn.Module):
             pos.append(sinusoidal_2d(h, w, self.config.dim_model, features.device))
         kp = torch.stack(keypoints, dim=1) if keypoints else None
         return torch.cat(tokens, dim=1), torch.cat(pos, dim=0), kp
+
+    def camera_image(self, batch: dict[str, Tensor], key: str) -> Tensor:
+        """``batch[key]``, checked: uint8 (B, 3, H, W) at the config's image size."""
+        if key not in batch:
+            raise KeyError(f"batch is missing {key!r} (camera_names={list(self.config.camera_names)})")
+        image = batch[key]
+        if image.dtype != torch.uint8 or image.dim() != 4 or image.shape[1] != 3:
+            raise ValueError(f"{key}: expected uint8 (B, 3, H, W), got {image.dtype} {tuple(image.shape)}")
+        if tuple(image.shape[-2:]) != tuple(self.config.image_size):
+            raise ValueError(f"{key}: expected H, W = {self.config.image_size}, got {tuple(image.shape[-2:])}")
+        return image
 
     def audio_tokens(self, batch: dict[str, Tensor]) -> Tensor:
         if "observation.audio" not in batch:
@@ -392,7 +397,19 @@ class ACT(nn.Module):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, tuple[Tensor, Tensor] | None]:
         """Returns the action chunk (B, chunk_size, action_dim) (normalised units) and (mu, logvar) of
-        the latent, or None when the latent is not sampled (eval mode, no VAE, or no actions)."""
+        the latent, or None when the latent is not sampled (eval mode, no VAE, or no actions).
+
+        In eval mode without gradients (``torch.no_grad``/``inference_mode``) this is ``fast_eval.eval_forward``:
+        the same function with batch norm and image normalisation folded into the convs, fused oneDNN
+        kernels and cached position projections. ``plain_forward`` is this path always."""
+        if not self.training and not torch.is_grad_enabled():
+            from .fast_eval import eval_forward
+
+            return eval_forward(self, batch)
+        return self.plain_forward(batch)
+
+    def plain_forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, tuple[Tensor, Tensor] | None]:
+        """``forward`` step by step as written (the training path; the reference of the eval path)."""
         state = batch["observation.state"]
         B = state.shape[0]
         z, mu, logvar = self.encode_latent(batch)
@@ -422,6 +439,11 @@ class ACT(nn.Module):
         actions = self.action_head(x)
 
         return actions, (None if mu is None else (mu, logvar))
+
+    def train(self, mode: bool = True) -> "ACT":
+        if mode:
+            self.__dict__.pop("_eval_plan", None)  # the eval path's folded weights (fast_eval.plan_for)
+        return super().train(mode)
 
     def compute_loss(self, batch: dict[str, Tensor], forward=None) -> tuple[Tensor, dict[str, float]]:
         """L1 over the action chunk, averaged over non-padded entries, plus kl_weight * KL(q(z) || N(0, I))
