@@ -1,7 +1,7 @@
 """MicCheck against LeRobot 0.4.4 on this machine, side by side: loader, ACT chunk latency, ACT training.
 
     python benchmarks/bench_vs_lerobot.py [--lerobot-python VENV/bin/python] [--repeats 3] [--threads 2]
-        [--episodes 8] [--seconds 6] [--batches 20] [--latency-runs 5] [--train-batch 4]
+        [--episodes 8] [--seconds 6] [--batches 20] [--latency-runs 5] [--latency-threads 1 2] [--train-batch 4]
         [--train-image 240 320] [--train-steps 3] [--skip loader,latency,train] [--out FILE]
 
 Every figure comes from a fresh process; the processes of the two libraries alternate (the order flips
@@ -16,8 +16,9 @@ neighbouring runs) and reported as median with min-max. Issue 18's targets are p
   and batched the same way, nothing else (as ``bench_views.py``). Targets: PolicyFrames >= 6x LeRobot,
   >= 80% of the decode limit.
 * ACT chunk latency: paper preset (ResNet-18, dim 512, 4+1 layers, chunk 100), one 480x640 camera,
-  6-D state, batch 1, random weights, eval mode under ``torch.no_grad``, ``--threads`` intra-op threads,
-  one warm-up then ``--latency-runs`` timed chunks (median per process). LeRobot: ``ACTPolicy
+  6-D state, batch 1, random weights, eval mode under ``torch.no_grad``, at each of ``--latency-threads``
+  intra-op thread counts, one warm-up then ``--latency-runs`` timed chunks (median per process, wall
+  clock and process CPU time; on a busy machine the CPU time is the steadier measure of the work). LeRobot: ``ACTPolicy
   .predict_action_chunk`` on float images already normalised (its preprocessor's work is not timed; it
   is ~1 ms). MicCheck: ``ACT(...)(batch)`` on the uint8 image (its ImageNet normalisation is inside),
   audio off and on (0.2 s, 20 log-Mel frames). MicCheck runs under LeRobot's torch (``PYTHONPATH``, the
@@ -161,21 +162,21 @@ def bench_loader(args, lerobot_py: str, ld_path: str, data: Path) -> dict:
             "frames": {"miccheck_source": "JPEG q90 640x480 at 30 fps", "lerobot": "AV1 (export) at 50 fps"}}
 
 
-def bench_latency(args, lerobot_py: str) -> dict:
-    common = ["--runs", str(args.latency_runs), "--threads", str(args.threads)]
-    runs = {"lerobot": lambda: run_worker(lerobot_py, ["latency-lerobot", *common], args.threads),
-            "miccheck": lambda: run_worker(lerobot_py, ["latency-miccheck", *common], args.threads),
-            "miccheck_audio": lambda: run_worker(lerobot_py, ["latency-miccheck", "--audio", *common], args.threads)}
+def bench_latency(args, lerobot_py: str, threads: int) -> dict:
+    common = ["--runs", str(args.latency_runs), "--threads", str(threads)]
+    runs = {"lerobot": lambda: run_worker(lerobot_py, ["latency-lerobot", *common], threads),
+            "miccheck": lambda: run_worker(lerobot_py, ["latency-miccheck", *common], threads),
+            "miccheck_audio": lambda: run_worker(lerobot_py, ["latency-miccheck", "--audio", *common], threads)}
     if sys.executable != lerobot_py:
-        runs["miccheck_project_torch"] = lambda: run_worker(sys.executable, ["latency-miccheck", *common], args.threads)
-        runs["miccheck_audio_project_torch"] = lambda: run_worker(sys.executable, ["latency-miccheck", "--audio",
-                                                                                   *common], args.threads)
+        runs["miccheck_project_torch"] = lambda: run_worker(sys.executable, ["latency-miccheck", *common], threads)
     recs = alternate(runs, args.repeats)
-    return {"ms": {name: spread([r.get("median_ms") for r in rs]) for name, rs in recs.items()}, "runs": recs,
-            "ratio_vs_lerobot": spread(ratios(recs["miccheck"], recs["lerobot"], "median_ms")),
-            "ratio_audio_vs_lerobot": spread(ratios(recs["miccheck_audio"], recs["lerobot"], "median_ms")),
-            "audio_overhead": spread([x - 1 for x in ratios(recs["miccheck_audio"], recs["miccheck"], "median_ms")]),
-            "threads": args.threads, "runs_per_process": args.latency_runs, "image": [480, 640], "batch": 1}
+    out = {"threads": threads, "runs_per_process": args.latency_runs, "image": [480, 640], "batch": 1, "runs": recs}
+    for key, suffix in (("median_ms", ""), ("cpu_median_ms", "_cpu")):
+        out["ms" + suffix] = {name: spread([r.get(key) for r in rs]) for name, rs in recs.items()}
+        out["ratio_vs_lerobot" + suffix] = spread(ratios(recs["miccheck"], recs["lerobot"], key))
+        out["ratio_audio_vs_lerobot" + suffix] = spread(ratios(recs["miccheck_audio"], recs["lerobot"], key))
+        out["audio_overhead" + suffix] = spread([x - 1 for x in ratios(recs["miccheck_audio"], recs["miccheck"], key)])
+    return out
 
 
 def bench_train(args, lerobot_py: str) -> dict:
@@ -198,6 +199,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--batches", type=int, default=20)
     ap.add_argument("--latency-runs", type=int, default=5)
+    ap.add_argument("--latency-threads", type=int, nargs="+", default=(1, 2), help="intra-op threads to time")
     ap.add_argument("--train-batch", type=int, default=4)
     ap.add_argument("--train-image", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
     ap.add_argument("--train-steps", type=int, default=3)
@@ -228,7 +230,7 @@ def main(argv=None) -> int:
             out["loader"] = bench_loader(args, lerobot_py, ffmpeg_library_path(lerobot_py), data)
         if "latency" not in skip:
             print("ACT chunk latency (ms):", flush=True)
-            out["latency"] = bench_latency(args, lerobot_py)
+            out["latency"] = {f"threads_{t}": bench_latency(args, lerobot_py, t) for t in args.latency_threads}
         if "train" not in skip:
             print("ACT training (steps/s):", flush=True)
             out["train"] = bench_train(args, lerobot_py)
@@ -254,13 +256,14 @@ def summary(out: dict) -> None:
               f"target >= {TARGETS['loader_vs_lerobot']}x")
         print(f"  PolicyFrames / JPEG-decode limit: {fmt(lo['ratio_vs_decode_limit'])} "
               f"target >= {TARGETS['loader_vs_decode']}")
-    if "latency" in out:
-        la = out["latency"]
+    for la in out.get("latency", {}).values():
+        t = la["threads"]
         for name, s in la["ms"].items():
-            print(f"  latency {name}: {fmt(s, ' ms', 0)}")
-        print(f"  ACT chunk latency MicCheck / LeRobot (same torch, audio off): {fmt(la['ratio_vs_lerobot'], 'x')} "
-              f"target <= {TARGETS['latency_vs_lerobot']}x")
-        print(f"  audio on adds: {fmt(la['audio_overhead'])} target <= {TARGETS['audio_overhead']}")
+            print(f"  latency {t} thread(s) {name}: wall {fmt(s, ' ms', 0)}; CPU {fmt(la['ms_cpu'][name], ' ms', 0)}")
+        for suffix, what in (("", "wall"), ("_cpu", "CPU")):
+            print(f"  ACT chunk latency MicCheck / LeRobot ({t} thread(s), same torch, audio off, {what} time): "
+                  f"{fmt(la['ratio_vs_lerobot' + suffix], 'x')} target <= {TARGETS['latency_vs_lerobot']}x; "
+                  f"audio on adds {fmt(la['audio_overhead' + suffix])} (target <= {TARGETS['audio_overhead']})")
     if "train" in out:
         tr = out["train"]
         for name, s in tr["steps_per_s"].items():

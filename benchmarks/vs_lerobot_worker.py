@@ -118,19 +118,25 @@ def lerobot_act(image_hw=(480, 640)):
     return ACTPolicy(config), config
 
 
-def _timed(fn, runs: int) -> list[float]:
-    fn()  # warm-up
-    times = []
+def _timed(fn, runs: int) -> tuple[list[float], list[float]]:
+    """Wall-clock and process CPU milliseconds of ``runs`` calls after one warm-up."""
+    fn()
+    wall, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(1000 * (time.perf_counter() - t0))
-    return times
+        wall.append(1000 * (time.perf_counter() - t0))
+        cpu.append(1000 * (time.process_time() - c0))
+    return wall, cpu
 
 
-def _latency_record(times: list[float]) -> dict:
-    return {"median_ms": statistics.median(times), "min_ms": min(times), "times_ms": times,
-            "torch": torch.__version__, "threads": torch.get_num_threads(), "load_average": os.getloadavg()}
+def _latency_record(times: tuple[list[float], list[float]]) -> dict:
+    """Median wall time (what a caller waits) and median CPU time (the work: on a shared machine it is less
+    inflated by other processes than wall time, though their cache traffic still shows)."""
+    wall, cpu = times
+    return {"median_ms": statistics.median(wall), "min_ms": min(wall), "cpu_median_ms": statistics.median(cpu),
+            "times_ms": wall, "cpu_ms": cpu, "torch": torch.__version__, "threads": torch.get_num_threads(),
+            "load_average": os.getloadavg()}
 
 
 def latency_miccheck(args) -> dict:

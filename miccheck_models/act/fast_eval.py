@@ -15,6 +15,8 @@ What differs from the plain path (each exact up to float rounding; measured gain
 * On CPU each conv runs through oneDNN with its bias and ReLU fused, and each residual block's second conv
   with the block's add and ReLU fused (``torch.ops.mkldnn._convolution_pointwise``); activations stay
   channels-last. Elsewhere (CUDA, no oneDNN, float64) plain ``conv2d`` with in-place add/ReLU.
+* With one intra-op thread on CPU, the 3x3 stride-1 convs of layers 2-4 (>= 128 channels) run as Winograd
+  F(2x2, 3x3) (``WinogradConv``): 2.25x fewer multiplications in those layers.
 * All cameras go through one backbone call (stacked along the batch); the 1x1 input projection of the
   feature map is a matrix product on the channels-last map (no transpose copy).
 * Transformer (eval: dropout is the identity): each attention's input projection is one matrix product
@@ -80,6 +82,81 @@ def fold_batch_norm(conv: torch.nn.Conv2d, bn: FrozenBatchNorm2d, onednn: bool) 
     return FoldedConv(weight, bias.contiguous(), list(conv.stride), list(conv.padding), list(conv.dilation), onednn)
 
 
+class WinogradConv:
+    """A 3x3, stride-1, padding-1 conv as Winograd F(2x2, 3x3) (Lavin & Gray, 2016): 16 matrix products
+    of (tiles, C_in) x (C_in, C_out) instead of 36 multiply-adds per 2x2 output per channel pair, 2.25x
+    fewer multiplications; exact in real arithmetic, float rounding differs by ~1e-6 relative. Used on CPU
+    for the wide layers (C_in >= ``WINOGRAD_MIN_CHANNELS``) where the products dominate the transforms, and
+    only with one intra-op thread: its ~40 small ops per conv each open a parallel region, and with 2 threads
+    on a shared 2-core machine those barriers cost more than the products save (``FoldedResNet``)."""
+
+    G = ((1.0, 0.0, 0.0), (0.5, 0.5, 0.5), (0.5, -0.5, 0.5), (0.0, 0.0, 1.0))
+    AT = ((1.0, 1.0, 1.0, 0.0), (0.0, 1.0, -1.0, -1.0))
+
+    def __init__(self, conv: FoldedConv):
+        w = conv.weight  # (K, C, 3, 3)
+        g = torch.tensor(self.G, dtype=w.dtype, device=w.device)
+        u = g @ w @ g.t()  # (K, C, 4, 4)
+        self.u = u.reshape(w.shape[0], w.shape[1], 16).permute(2, 1, 0).contiguous()  # (16, C, K)
+        at = torch.tensor(self.AT, dtype=w.dtype, device=w.device)
+        self.output_transform = torch.kron(at, at)  # (4, 16)
+        self.bias = conv.bias
+
+    @staticmethod
+    def _bt(d0: Tensor, d1: Tensor, d2: Tensor, d3: Tensor, out: Tensor) -> None:
+        """The four rows of B^T d, B^T = [[1, 0, -1, 0], [0, 1, 1, 0], [0, -1, 1, 0], [0, 1, 0, -1]]."""
+        torch.sub(d0, d2, out=out[0])
+        torch.add(d1, d2, out=out[1])
+        torch.sub(d2, d1, out=out[2])
+        torch.sub(d1, d3, out=out[3])
+
+    def __call__(self, x: Tensor, relu: bool = False, add: Tensor | None = None) -> Tensor:
+        N, C, H, W = x.shape
+        th, tw = (H + 1) // 2, (W + 1) // 2
+        T, K = N * th * tw, self.u.shape[2]
+        padded = x.new_zeros(N, 2 * th + 2, 2 * tw + 2, C)  # NHWC, 1 pixel of zeros (+1 to an even size)
+        padded[:, 1:H + 1, 1:W + 1] = x.permute(0, 2, 3, 1)
+        # The overlapping 4x4 tiles start every 2 pixels; tile row t holds padded rows 2t .. 2t+3, so B^T d
+        # (over rows) is computed once for all tiles of a row band, then d B (over columns) per tile.
+        r = [padded[:, k:k + 2 * th:2] for k in range(4)]  # (N, th, W', C) each
+        rows = x.new_empty(4, N, th, padded.shape[2], C)
+        self._bt(*r, rows)
+        v = x.new_empty(4, 4, N, th, tw, C)  # [i, j] = (B^T d B)[i, j] of every tile
+        for i in range(4):
+            self._bt(*[rows[i][:, :, k:k + 2 * tw:2] for k in range(4)], v[i])
+        v = v.view(16, T, C)
+        m = x.new_empty(16, T, K)
+        for p in range(16):
+            torch.mm(v[p], self.u[p], out=m[p])
+        y = (self.output_transform @ m.view(16, T * K)).view(2, 2, N, th, tw, K)
+        y = y.permute(2, 3, 0, 4, 1, 5).reshape(N, 2 * th, 2 * tw, K).add_(self.bias)
+        out = y[:, :H, :W].permute(0, 3, 1, 2)  # (N, K, H, W), channels-last strides
+        if add is not None:
+            out.add_(add)
+        return out.relu_() if relu else out
+
+
+WINOGRAD_MIN_CHANNELS = 128
+
+
+class FastConv:
+    """A ``FoldedConv`` that runs as a ``WinogradConv`` where that is faster: CPU, float32, 3x3, stride 1,
+    padding 1, C_in >= ``WINOGRAD_MIN_CHANNELS``, and one intra-op thread (checked at each call)."""
+
+    def __init__(self, conv: FoldedConv):
+        w = conv.weight
+        self.direct = conv
+        self.winograd = WinogradConv(conv) if (
+            w.device.type == "cpu" and w.dtype == torch.float32 and tuple(w.shape[2:]) == (3, 3)
+            and conv.stride == [1, 1] and conv.padding == [1, 1] and conv.dilation == [1, 1]
+            and w.shape[1] >= WINOGRAD_MIN_CHANNELS) else None
+
+    def __call__(self, x: Tensor, relu: bool = False, add: Tensor | None = None) -> Tensor:
+        if self.winograd is not None and torch.get_num_threads() == 1:
+            return self.winograd(x, relu, add)
+        return self.direct(x, relu, add)
+
+
 def fold_image_normalisation(stem: FoldedConv, mean: Tensor, std: Tensor) -> tuple[FoldedConv, Tensor]:
     """``stem((x / 255 - mean) / std)`` with zero padding as a conv of the raw ``x`` padded with
     ``255 * mean`` (returned, (3,)) and no padding of its own."""
@@ -115,7 +192,8 @@ class FoldedResNet:
             blocks = []
             for b in getattr(backbone, name):
                 down = None if b.downsample is None else fold_batch_norm(b.downsample[0], b.downsample[1], onednn)
-                blocks.append((fold_batch_norm(b.conv1, b.bn1, onednn), fold_batch_norm(b.conv2, b.bn2, onednn), down))
+                blocks.append((FastConv(fold_batch_norm(b.conv1, b.bn1, onednn)),
+                               FastConv(fold_batch_norm(b.conv2, b.bn2, onednn)), down))
             self.layers.append(blocks)
 
     def stem_input(self, images: Tensor) -> Tensor:
