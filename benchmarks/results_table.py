@@ -217,6 +217,56 @@ def _sim_speed_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _med(s: dict | None, digits: int = 2, unit: str = "") -> str:
+    """A spread from bench_vs_lerobot.py as ``median (min-max)``; ``-`` when absent."""
+    if not s or not s.get("n"):
+        return "-"
+    return f"{s['median']:.{digits}f}{unit} ({s['min']:.{digits}f}-{s['max']:.{digits}f})"
+
+
+def _vs_lerobot_section(results: list[dict]) -> str:
+    """MicCheck against LeRobot (``bench_vs_lerobot.py``): loader, ACT chunk latency, ACT training."""
+    results = [r for r in results if r.get("kind") == "vs_lerobot"]
+    if not results:
+        return ""
+    rows = ["## MicCheck against LeRobot (same machine, fresh processes alternating)", "",
+            "`benchmarks/bench_vs_lerobot.py`: median over repeats (min-max), each figure from its own process; ratios "
+            "are taken per repeat. Latency: paper preset, one 480x640 camera, batch 1, random weights, MicCheck and "
+            "LeRobot under LeRobot's torch; wall time and process CPU time (on a busy machine the CPU time is the "
+            "steadier measure of the work). Targets (issue 18): loader >= 6x LeRobot and >= 0.80 of the JPEG-decode "
+            "limit; chunk latency <= 0.67x LeRobot, audio adding <= 5%; training step time <= 1.0x LeRobot.", "",
+            "| figure | MicCheck | LeRobot | ratio | target | setting | torch | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        torch_v = (r.get("versions", {}).get("lerobot_venv") or {}).get("torch", "?")
+        tail = f"{torch_v} | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |"
+        lo = r.get("loader")
+        if lo:
+            f = lo["samples_per_s"]
+            best = max((f.get("lerobot_torchcodec") or {}).get("median") or 0, (f.get("lerobot_pyav") or {}).get("median") or 0)
+            rows.append(f"| loader samples/s | {_med(f['miccheck'], 0)} | torchcodec {_med(f.get('lerobot_torchcodec'), 0)}, "
+                        f"pyav {_med(f.get('lerobot_pyav'), 0)} | {_med(lo['ratio_vs_lerobot_best_backend'], 2, 'x')} "
+                        f"(vs best backend, median {best:.0f}) | >= 6x | {lo['episodes']} episodes x {lo['seconds']:g} s, "
+                        f"batch 32, 2 workers | {tail}")
+            rows.append(f"| loader / JPEG-decode limit | {_med(f['miccheck'], 0)} | decode limit {_med(f['decode_limit'], 0)} | "
+                        f"{_med(lo['ratio_vs_decode_limit'])} | >= 0.80 | same frames, same decoder | {tail}")
+        for la in (r.get("latency") or {}).values():
+            for suffix, what in (("", "wall"), ("_cpu", "CPU")):
+                ms = la["ms" + suffix]
+                rows.append(f"| ACT chunk latency, {la['threads']} thread(s), {what} ms | {_med(ms['miccheck'], 0)} "
+                            f"(audio {_med(ms['miccheck_audio'], 0)}) | {_med(ms['lerobot'], 0)} | "
+                            f"{_med(la['ratio_vs_lerobot' + suffix], 2, 'x')} (audio adds "
+                            f"{_med(la['audio_overhead' + suffix])}) | <= 0.67x, audio <= 0.05 | paper, 480x640, batch 1 | {tail}")
+        tr = r.get("train")
+        if tr:
+            f = tr["steps_per_s"]
+            rows.append(f"| ACT training steps/s | {_med(f['miccheck'])} | {_med(f['lerobot'])} | step time "
+                        f"{_med(tr['step_time_ratio_vs_lerobot'], 2, 'x')} | <= 1.0x | paper, batch {tr['batch']}, "
+                        f"{tr['image'][0]}x{tr['image'][1]}, model only | {tail}")
+        rows.append(f"| command | `{r['command']}` | | | | | | | | |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def render() -> str:
     results = [json.loads(p.read_text()) for p in sorted(RESULTS.rglob("*.json"))]
     closed_loop = [r for r in results if "conditions" in r and "scene_seeds" in r and not r.get("kind")]
@@ -226,7 +276,7 @@ def render() -> str:
                                   _summary_rows(summaries) if summaries else None,
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
-            + _listen_section(results) + _sim_speed_section(results))
+            + _listen_section(results) + _sim_speed_section(results) + _vs_lerobot_section(results))
 
 
 def main(argv=None) -> int:

@@ -37,8 +37,9 @@ def versions(_args) -> dict:
 # --- loaders -----------------------------------------------------------------------------------------
 
 
-def _rate(loader, batches: int, key: str, warmup: int = 3) -> float:
-    """Samples/s over ``batches`` batches after ``warmup``; image tensors become float32 in [0, 1]."""
+def _rate(loader, batches: int, key: str, warmup: int = 8) -> float:
+    """Samples/s over ``batches`` batches after ``warmup`` (enough to drain the 2 x 2 batches the workers
+    prefetch, so the rate is the steady one); image tensors become float32 in [0, 1]."""
     def batches_forever():
         while True:
             yield from loader
