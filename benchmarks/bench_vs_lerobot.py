@@ -22,7 +22,10 @@ neighbouring runs) and reported as median with min-max. Issue 18's targets are p
   .predict_action_chunk`` on float images already normalised (its preprocessor's work is not timed; it
   is ~1 ms). MicCheck: ``ACT(...)(batch)`` on the uint8 image (its ImageNet normalisation is inside),
   audio off and on (0.2 s, 20 log-Mel frames). MicCheck runs under LeRobot's torch (``PYTHONPATH``, the
-  ratio's figure) and under the project's own torch. Targets: <= 0.67x LeRobot with audio off, audio on
+  ratio's figure) and under the project's own torch. Beside these separate processes, a paired run:
+  LeRobot's model and MicCheck's (eval path, audio off and on, and the plain path) in one process,
+  called in turn for ``--paired-runs`` rounds, so that load changes hit all alike (per-round ratios; on
+  a shared machine this is the precise comparison). Targets: <= 0.67x LeRobot with audio off, audio on
   adding <= 5%.
 * ACT training: optimiser steps/s of the same paper-preset model, from one batch in memory (no loader),
   ``--train-batch`` frames of ``--train-image`` (default 240x320 to keep the run short; 480x640 is the
@@ -169,8 +172,15 @@ def bench_latency(args, lerobot_py: str, threads: int) -> dict:
             "miccheck_audio": lambda: run_worker(lerobot_py, ["latency-miccheck", "--audio", *common], threads)}
     if sys.executable != lerobot_py:
         runs["miccheck_project_torch"] = lambda: run_worker(sys.executable, ["latency-miccheck", *common], threads)
+    runs["paired"] = lambda: run_worker(lerobot_py, ["latency-paired", "--runs", str(args.paired_runs), "--threads",
+                                                    str(threads)], threads)
     recs = alternate(runs, args.repeats)
     out = {"threads": threads, "runs_per_process": args.latency_runs, "image": [480, 640], "batch": 1, "runs": recs}
+    paired = [r for r in recs.pop("paired") if "error" not in r]
+    out["paired"] = {"runs": paired, "rounds_per_process": args.paired_runs}
+    for key in ("ratio_miccheck", "ratio_miccheck_audio", "ratio_miccheck_plain", "audio_overhead"):
+        for suffix in ("", "_cpu"):
+            out["paired"][key + suffix] = spread([r[key + suffix] for r in paired])
     for key, suffix in (("median_ms", ""), ("cpu_median_ms", "_cpu")):
         out["ms" + suffix] = {name: spread([r.get(key) for r in rs]) for name, rs in recs.items()}
         out["ratio_vs_lerobot" + suffix] = spread(ratios(recs["miccheck"], recs["lerobot"], key))
@@ -199,6 +209,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--batches", type=int, default=20)
     ap.add_argument("--latency-runs", type=int, default=5)
+    ap.add_argument("--paired-runs", type=int, default=8, help="rounds of the in-process paired latency run")
     ap.add_argument("--latency-threads", type=int, nargs="+", default=(1, 2), help="intra-op threads to time")
     ap.add_argument("--train-batch", type=int, default=4)
     ap.add_argument("--train-image", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
@@ -260,10 +271,14 @@ def summary(out: dict) -> None:
         t = la["threads"]
         for name, s in la["ms"].items():
             print(f"  latency {t} thread(s) {name}: wall {fmt(s, ' ms', 0)}; CPU {fmt(la['ms_cpu'][name], ' ms', 0)}")
+        pa = la["paired"]
         for suffix, what in (("", "wall"), ("_cpu", "CPU")):
             print(f"  ACT chunk latency MicCheck / LeRobot ({t} thread(s), same torch, audio off, {what} time): "
-                  f"{fmt(la['ratio_vs_lerobot' + suffix], 'x')} target <= {TARGETS['latency_vs_lerobot']}x; "
-                  f"audio on adds {fmt(la['audio_overhead' + suffix])} (target <= {TARGETS['audio_overhead']})")
+                  f"separate processes {fmt(la['ratio_vs_lerobot' + suffix], 'x')}; paired in one process "
+                  f"{fmt(pa['ratio_miccheck' + suffix], 'x')} (MicCheck's plain path "
+                  f"{fmt(pa['ratio_miccheck_plain' + suffix], 'x')}); target <= {TARGETS['latency_vs_lerobot']}x; "
+                  f"audio on adds {fmt(pa['audio_overhead' + suffix])} paired, "
+                  f"{fmt(la['audio_overhead' + suffix])} separate (target <= {TARGETS['audio_overhead']})")
     if "train" in out:
         tr = out["train"]
         for name, s in tr["steps_per_s"].items():

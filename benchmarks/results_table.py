@@ -252,11 +252,18 @@ def _vs_lerobot_section(results: list[dict]) -> str:
                         f"{_med(lo['ratio_vs_decode_limit'])} | >= 0.80 | same frames, same decoder | {tail}")
         for la in (r.get("latency") or {}).values():
             for suffix, what in (("", "wall"), ("_cpu", "CPU")):
-                ms = la["ms" + suffix]
-                rows.append(f"| ACT chunk latency, {la['threads']} thread(s), {what} ms | {_med(ms['miccheck'], 0)} "
-                            f"(audio {_med(ms['miccheck_audio'], 0)}) | {_med(ms['lerobot'], 0)} | "
+                ms, pa = la["ms" + suffix], la.get("paired", {})
+                rows.append(f"| ACT chunk latency, {la['threads']} thread(s), {what} ms, separate processes | "
+                            f"{_med(ms['miccheck'], 0)} (audio {_med(ms['miccheck_audio'], 0)}) | {_med(ms['lerobot'], 0)} | "
                             f"{_med(la['ratio_vs_lerobot' + suffix], 2, 'x')} (audio adds "
                             f"{_med(la['audio_overhead' + suffix])}) | <= 0.67x, audio <= 0.05 | paper, 480x640, batch 1 | {tail}")
+                if pa:
+                    rows.append(f"| ACT chunk latency, {la['threads']} thread(s), {what}, paired in one process | "
+                                f"eval path {_med(pa['ratio_miccheck' + suffix], 2, 'x')}, plain path "
+                                f"{_med(pa['ratio_miccheck_plain' + suffix], 2, 'x')} of LeRobot | 1.00x | "
+                                f"{_med(pa['ratio_miccheck' + suffix], 2, 'x')} (audio adds "
+                                f"{_med(pa['audio_overhead' + suffix])}) | <= 0.67x, audio <= 0.05 | "
+                                f"{pa['rounds_per_process']} rounds per process | {tail}")
         tr = r.get("train")
         if tr:
             f = tr["steps_per_s"]

@@ -3,7 +3,7 @@
     python benchmarks/vs_lerobot_worker.py MODE [options]
 
 Modes: versions; loader-miccheck DATASET, loader-decode DATASET, loader-lerobot EXPORTED [--backend B];
-latency-miccheck [--audio], latency-lerobot; train-miccheck, train-lerobot. LeRobot modes import lerobot
+latency-miccheck [--audio], latency-lerobot, latency-paired; train-miccheck, train-lerobot. LeRobot modes import lerobot
 (run them with the LeRobot venv's interpreter); MicCheck modes need the repository on PYTHONPATH.
 """
 from __future__ import annotations
@@ -158,6 +158,46 @@ def latency_lerobot(args) -> dict:
     return _latency_record(_timed(lambda: policy.predict_action_chunk(batch), args.runs))
 
 
+def latency_paired(args) -> dict:
+    """LeRobot's ACT and MicCheck's (eval path audio off and on, and the plain path) in one process under one
+    torch, called in turn ``--runs`` rounds (the order rotating each round) after one warm-up each: load
+    changes hit all of them alike. Per-round ratios against LeRobot, wall and CPU."""
+    policy, _ = lerobot_act()
+    policy.eval()
+    image = torch.randint(0, 256, (1, 3, 480, 640), dtype=torch.uint8)
+    state = torch.randn(1, 6)
+    le_batch = {CAMERA: (image.float() / 255 - IMAGENET_MEAN) / IMAGENET_STD, "observation.state": state}
+    model, _ = miccheck_act(False)
+    model_audio, config_audio = miccheck_act(True)
+    model.eval()
+    model_audio.eval()
+    batch = {CAMERA: image, "observation.state": state}
+    batch_audio = {**batch, "observation.audio": torch.randn(1, 1, config_audio.audio_n_mels, 20)}
+    calls = {"lerobot": lambda: policy.predict_action_chunk(le_batch), "miccheck": lambda: model(batch),
+             "miccheck_audio": lambda: model_audio(batch_audio), "miccheck_plain": lambda: model.plain_forward(batch)}
+    names = list(calls)
+    wall = {n: [] for n in names}
+    cpu = {n: [] for n in names}
+    with torch.no_grad():
+        for fn in calls.values():
+            fn()
+        for r in range(args.runs):
+            for n in names[r % len(names):] + names[:r % len(names)]:
+                t0, c0 = time.perf_counter(), time.process_time()
+                calls[n]()
+                wall[n].append(1000 * (time.perf_counter() - t0))
+                cpu[n].append(1000 * (time.process_time() - c0))
+    out = {"torch": torch.__version__, "threads": torch.get_num_threads(), "load_average": os.getloadavg(),
+           "wall_ms": wall, "cpu_ms": cpu}
+    for key, times in (("", wall), ("_cpu", cpu)):
+        for n in names[1:]:
+            out[f"ratio_{n}{key}"] = statistics.median(a / b for a, b in zip(times[n], times["lerobot"]))
+        out["audio_overhead" + key] = statistics.median(a / b - 1 for a, b in zip(times["miccheck_audio"],
+                                                                                  times["miccheck"]))
+        out["median_ms" + key] = {n: statistics.median(v) for n, v in times.items()}
+    return out
+
+
 def _train_batch(B: int, hw, uint8: bool) -> dict:
     g = torch.Generator().manual_seed(0)
     images = torch.randint(0, 256, (B, 3, *hw), dtype=torch.uint8, generator=g)
@@ -213,6 +253,7 @@ def train_lerobot(args) -> dict:
 
 MODES = {"versions": versions, "loader-miccheck": loader_miccheck, "loader-decode": loader_decode,
          "loader-lerobot": loader_lerobot, "latency-miccheck": latency_miccheck, "latency-lerobot": latency_lerobot,
+         "latency-paired": latency_paired,
          "train-miccheck": train_miccheck, "train-lerobot": train_lerobot}
 
 
