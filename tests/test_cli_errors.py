@@ -197,7 +197,9 @@ def _specific(b) -> list[tuple[list, int]]:
     for cmd in ("info", "recover", "migrate"):
         cases += [([cmd, b["text"]], 2), ([cmd, b["empty"]], 2)]
     cases += [(["validate", b["text"]], 1), (["validate", b["empty"]], 1)]
-    for what in ("materials", "sound-sorting"):
+    from recorders.sim.tasks import task_names
+
+    for what in ("materials", *task_names()):
         cases += [(["synth", what, b["text"]], 2), (["synth", what, b["root"] / "s", "--seed", "x"], 2)]
     cases += [(["synth", "materials", b["root"] / "s2", "--seconds", "-1"], 2),
               (["synth", "materials", b["root"] / "s3", "--takes-per-class", "0"], 2),
