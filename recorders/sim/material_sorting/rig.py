@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ...session import EpisodePlan, EpisodeResult
+from ..plans import alternating_plans, condition_plans, session_status, write_demonstrations_with
 from ..sound_sorting.rig import ExpertSource, SoundSortingRig
 from ..sound_sorting.rig_devices import NS
 from .env import MaterialSortingSim
@@ -104,19 +105,8 @@ class PadExpertSource(ExpertSource):
 def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIONS, max_seconds: float = ROLLOUT_SECONDS,
                   task: str | None = None) -> list[EpisodePlan]:
     """Scene i of each condition (seed ``(seed, i)``), all of one condition first."""
-    plans = []
-    for cond in conditions:
-        if cond not in CONDITIONS:
-            raise ValueError(f"unknown condition {cond!r} (film or paper)")
-        for i in range(int(episodes_per_condition)):
-            labels = {**LABELS_BASE, "condition": cond, "scene": str(i), "scene_seed": f"{seed}-{i}"}
-            plans.append(EpisodePlan(float(max_seconds), labels, task=task, notes=NOTES))
-    return plans
-
-
-def _status(status):
-    stream = None if isinstance(status, bool) else status
-    return dict(status=bool(status) or stream is not None, status_stream=stream)
+    return condition_plans(conditions=conditions, known=CONDITIONS, episodes_per_condition=episodes_per_condition,
+                           seed=seed, max_seconds=max_seconds, task=task, labels_base=LABELS_BASE, notes=NOTES)
 
 
 def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
@@ -130,7 +120,7 @@ def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, se
                              **rig_kwargs)
     plans = rollout_plans(episodes_per_condition=episodes_per_condition, seed=seed, conditions=conditions,
                           max_seconds=max_seconds, task=task)
-    with rig.session(dataset, action_source, **_status(status)) as s:
+    with rig.session(dataset, action_source, **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 
 
@@ -141,11 +131,9 @@ def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_sec
     protocol: 20 demonstrations, 10 per condition), scene ``(seed, i)``. ``decision``: ``PadExpert``'s
     (None: the expert knows the face)."""
     rig = MaterialSortingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
-    plans = []
-    for i in range(int(episodes)):
-        labels = {**LABELS_BASE, "condition": CONDITIONS[i % 2], "scene": str(i), "scene_seed": f"{seed}-{i}"}
-        plans.append(EpisodePlan(float(max_seconds), labels, task=TASK, notes=NOTES))
-    with rig.session(dataset, PadExpertSource(rig, decision=decision), **_status(status)) as s:
+    plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
+                              task=TASK, labels_base=LABELS_BASE, notes=NOTES)
+    with rig.session(dataset, PadExpertSource(rig, decision=decision), **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 
 
@@ -154,12 +142,5 @@ def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: 
     """``record_demonstrations`` into a dataset folder (created, or appended to): the same episodes
     ``miccheck record OUT --sim material-sorting`` writes. Returns a summary: ``root``, ``episodes``
     (episode_id, condition, success, outcome, duration_s) and ``success_rate``."""
-    from miccheck_data import Dataset
-
-    root = Path(dataset_root)
-    ds = Dataset.open(root) if Dataset.is_dataset(root) else Dataset.create(root, name=name)
-    results = record_demonstrations(ds, episodes=episodes, seed=seed, image_size=image_size, **rig_kwargs)
-    summary = [{"episode_id": r.episode_id, "condition": r.labels["condition"], "success": bool(r.success),
-                "outcome": r.labels.get("outcome"), "duration_s": round(float(r.duration_s), 3)} for r in results]
-    return {"root": str(root), "episodes": summary,
-            "success_rate": float(np.mean([e["success"] for e in summary])) if summary else float("nan")}
+    return write_demonstrations_with(record_demonstrations, dataset_root, name=name, episodes=episodes, seed=seed,
+                                     image_size=image_size, **rig_kwargs)

@@ -28,9 +28,8 @@ listening expert through the session, episode i soft when i is even, scene ``(se
 """
 from __future__ import annotations
 
-import numpy as np
-
 from ...session import EpisodePlan, EpisodeResult
+from ..plans import ScriptedSource, alternating_plans, condition_plans, session_status, write_demonstrations_with
 from ..sound_sorting.rig import SoundSortingRig
 from ..sound_sorting.rig_devices import NS
 from .env import PHASES, PickAndPourSim
@@ -115,7 +114,7 @@ class PickAndPourRig(SoundSortingRig):
         return super().session(dataset, action_source, **kwargs)
 
 
-class ExpertSource:
+class ExpertSource(ScriptedSource):
     """The scripted expert (:class:`PourExpert`) as an action source: it hears the last control step's
     samples through the session's observation, as a policy does. ``closing``: ``listen`` (default),
     ``fixed`` (with ``fixed_width_mm``) or ``oracle``. Its variation for scene i comes from
@@ -123,43 +122,23 @@ class ExpertSource:
     (close_start, closed, tilt_start, tilt_end) go into the episode."""
 
     def __init__(self, rig: PickAndPourRig, *, closing: str = "listen", fixed_width_mm: float | None = None):
-        self.rig, self.closing, self.fixed_width_mm = rig, closing, fixed_width_mm
-        self.expert: PourExpert | None = None
-        self._t_ns = 0
+        super().__init__(rig)
+        self.closing, self.fixed_width_mm = closing, fixed_width_mm
 
     def begin_episode(self, plan: EpisodePlan, index: int) -> None:
-        rig = self.rig
-        self.expert = PourExpert(rig.sim, np.random.default_rng([rig.seed, rig.scene, 1]), closing=self.closing,
+        self.expert = PourExpert(self.rig.sim, self.scene_rng(), closing=self.closing,
                                  fixed_width_mm=self.fixed_width_mm)
-
-    def next_action(self, observation) -> np.ndarray:
-        self._t_ns = int(observation.time_ns)
-        step = observation.audio(self.rig.mic_name, 1.0 / self.rig.control_rate_hz)
-        return self.expert({"state": observation.state, "audio_block": step})
-
-    def episode_done(self) -> str | None:
-        return "done" if self.expert is not None and self.expert.done else None
-
-    def pop_events(self) -> list[tuple[int, str, dict]]:
-        return [(self._t_ns, kind, data) for kind, data in self.expert.pop_events()] if self.expert else []
 
 
 def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIONS,
                   max_seconds: float = ROLLOUT_SECONDS, task: str | None = None) -> list[EpisodePlan]:
     """Scene i of each condition (seed ``(seed, i)``), all of one condition first."""
-    plans = []
-    for cond in conditions:
-        if cond not in CONDITIONS:
-            raise ValueError(f"unknown condition {cond!r} ({' or '.join(CONDITIONS)})")
-        for i in range(int(episodes_per_condition)):
-            labels = {**LABELS_BASE, "condition": cond, "scene": str(i), "scene_seed": f"{seed}-{i}"}
-            plans.append(EpisodePlan(float(max_seconds), labels, task=task, notes=NOTES))
-    return plans
+    return condition_plans(conditions=conditions, known=CONDITIONS, episodes_per_condition=episodes_per_condition,
+                           seed=seed, max_seconds=max_seconds, task=task, labels_base=LABELS_BASE, notes=NOTES)
 
 
 def _record(rig, dataset, source, plans, status) -> list[EpisodeResult]:
-    stream = None if isinstance(status, bool) else status
-    with rig.session(dataset, source, status=bool(status) or stream is not None, status_stream=stream) as s:
+    with rig.session(dataset, source, **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 
 
@@ -177,9 +156,8 @@ def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, se
 
 def demonstration_plans(*, episodes: int, seed: int, max_seconds: float = DEMO_SECONDS) -> list[EpisodePlan]:
     """Episode i: a soft cap when i is even, a stiff one when odd (10 each of the paper's 20), scene ``(seed, i)``."""
-    return [EpisodePlan(float(max_seconds), {**LABELS_BASE, "condition": CONDITIONS[i % 2], "scene": str(i),
-                                             "scene_seed": f"{seed}-{i}"}, task=TASK, notes=NOTES)
-            for i in range(int(episodes))]
+    return alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
+                             task=TASK, labels_base=LABELS_BASE, notes=NOTES)
 
 
 def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_seconds: float = DEMO_SECONDS,
@@ -197,11 +175,5 @@ def write_demonstrations(dataset_root, *, episodes: int = 20, seed: int = 0, ima
     """``record_demonstrations`` into the dataset folder ``dataset_root`` (created, or appended to). Unlike
     sound sorting there is no second writer: the session writes these too. Returns ``root``, ``episodes``
     (episode_id, condition, success, outcome, duration_s) and ``success_rate``."""
-    from miccheck_data import Dataset
-
-    ds = Dataset.open(dataset_root) if Dataset.is_dataset(dataset_root) else Dataset.create(dataset_root, name=name)
-    results = record_demonstrations(ds, episodes=episodes, seed=seed, image_size=image_size, **kwargs)
-    eps = [{"episode_id": r.episode_id, "condition": r.labels.get("condition"), "success": r.success,
-            "outcome": r.labels.get("outcome"), "duration_s": round(r.duration_s, 3)} for r in results if r.saved]
-    return {"root": str(ds.root), "episodes": eps,
-            "success_rate": float(np.mean([bool(e["success"]) for e in eps])) if eps else float("nan")}
+    return write_demonstrations_with(record_demonstrations, dataset_root, name=name, episodes=episodes, seed=seed,
+                                     image_size=image_size, **kwargs)

@@ -52,6 +52,7 @@ from fractions import Fraction
 import numpy as np
 
 from ...session import EpisodePlan, EpisodeResult, RecordingSession
+from ..plans import ScriptedSource, alternating_plans, condition_plans, session_status
 from .demos import write_demonstrations  # noqa: F401  (``miccheck synth sound-sorting``, recorders.sim.tasks)
 from .env import SoundSortingSim
 from .expert import ScriptedExpert
@@ -198,7 +199,7 @@ class SoundSortingRig:
                                 clock=self.clock, hooks=[self], **kwargs)
 
 
-class ExpertSource:
+class ExpertSource(ScriptedSource):
     """The scripted expert as an action source (privileged: it reads the cap's position, and the
     condition unless ``decision`` says otherwise; see :class:`ScriptedExpert`). Its variation for
     scene i comes from ``rng([seed, i, 1])``, as in ``write_demonstrations``. Ends the episode
@@ -206,37 +207,18 @@ class ExpertSource:
     go into the episode."""
 
     def __init__(self, rig: SoundSortingRig, *, decision: str | None = None):
-        self.rig, self.decision = rig, decision
-        self.expert: ScriptedExpert | None = None
-        self._t_ns = 0
+        super().__init__(rig)
+        self.decision = decision
 
     def begin_episode(self, plan: EpisodePlan, index: int) -> None:
-        rig = self.rig
-        self.expert = ScriptedExpert(rig.sim, np.random.default_rng([rig.seed, rig.scene, 1]), decision=self.decision)
-
-    def next_action(self, observation) -> np.ndarray:
-        self._t_ns = int(observation.time_ns)
-        step = observation.audio(self.rig.mic_name, 1.0 / self.rig.control_rate_hz)  # the last step's samples
-        return self.expert({"state": observation.state, "audio_block": step})
-
-    def episode_done(self) -> str | None:
-        return "done" if self.expert is not None and self.expert.done else None
-
-    def pop_events(self) -> list[tuple[int, str, dict]]:
-        return [(self._t_ns, kind, data) for kind, data in self.expert.pop_events()] if self.expert else []
+        self.expert = ScriptedExpert(self.rig.sim, self.scene_rng(), decision=self.decision)
 
 
 def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIONS, max_seconds: float = 15.0,
                   task: str | None = None) -> list[EpisodePlan]:
     """Scene i of each condition (seed ``(seed, i)``), all of one condition first, as the old ``evaluate_policy`` harness did."""
-    plans = []
-    for cond in conditions:
-        if cond not in CONDITIONS:
-            raise ValueError(f"unknown condition {cond!r} (has_screw or no_screw)")
-        for i in range(int(episodes_per_condition)):
-            labels = {**LABELS_BASE, "condition": cond, "scene": str(i), "scene_seed": f"{seed}-{i}"}
-            plans.append(EpisodePlan(float(max_seconds), labels, task=task, notes=NOTES))
-    return plans
+    return condition_plans(conditions=conditions, known=CONDITIONS, episodes_per_condition=episodes_per_condition,
+                           seed=seed, max_seconds=max_seconds, task=task, labels_base=LABELS_BASE, notes=NOTES)
 
 
 def run_sound_sorting(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
@@ -256,8 +238,7 @@ def run_sound_sorting(dataset, action_source, *, episodes_per_condition: int = 1
                           **rig_kwargs)
     plans = rollout_plans(episodes_per_condition=episodes_per_condition, seed=seed, conditions=conditions,
                           max_seconds=max_seconds, task=task)
-    stream = None if isinstance(status, bool) else status
-    with rig.session(dataset, action_source, status=bool(status) or stream is not None, status_stream=stream) as s:
+    with rig.session(dataset, action_source, **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 
 
@@ -265,13 +246,9 @@ def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_sec
                           image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
     """Expert demonstrations through the session: episode i has a screw when i is even, scene ``(seed, i)``."""
     rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
-    plans = []
-    for i in range(int(episodes)):
-        labels = {**LABELS_BASE, "condition": CONDITIONS[i % 2], "scene": str(i), "scene_seed": f"{seed}-{i}"}
-        plans.append(EpisodePlan(float(max_seconds), labels, task="sound_sorting", notes=NOTES))
-    stream = None if isinstance(status, bool) else status
-    with rig.session(dataset, ExpertSource(rig), status=bool(status) or stream is not None,
-                     status_stream=stream) as s:
+    plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
+                              task="sound_sorting", labels_base=LABELS_BASE, notes=NOTES)
+    with rig.session(dataset, ExpertSource(rig), **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 
 

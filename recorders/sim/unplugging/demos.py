@@ -3,8 +3,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 
 def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: int = 0,
                          image_size: tuple[int, int] = (96, 128), name: str = "unplugging", **rig_kwargs) -> dict:
@@ -20,14 +18,8 @@ def write_demonstrations(dataset_root: str | Path, *, episodes: int = 20, seed: 
     Returns a summary: ``root``, ``episodes`` (episode_id, condition, success, outcome, duration_s) and
     ``success_rate``.
     """
-    from miccheck_data import Dataset
-
+    from ..plans import write_demonstrations_with
     from .rig import record_demonstrations
 
-    root = Path(dataset_root)
-    ds = Dataset.open(root) if Dataset.is_dataset(root) else Dataset.create(root, name=name)
-    results = record_demonstrations(ds, episodes=episodes, seed=seed, image_size=image_size, **rig_kwargs)
-    summary = [{"episode_id": r.episode_id, "condition": r.labels["condition"], "success": bool(r.success),
-                "outcome": r.labels.get("outcome"), "duration_s": round(r.duration_s, 3)} for r in results if r.saved]
-    return {"root": str(root), "episodes": summary,
-            "success_rate": float(np.mean([e["success"] for e in summary])) if summary else float("nan")}
+    return write_demonstrations_with(record_demonstrations, dataset_root, name=name, episodes=episodes, seed=seed,
+                                     image_size=image_size, **rig_kwargs)

@@ -22,9 +22,8 @@ listening expert through the session, episode i tight when i is even, scene ``(s
 """
 from __future__ import annotations
 
-import numpy as np
-
 from ...session import EpisodePlan, EpisodeResult
+from ..plans import ScriptedSource, alternating_plans, condition_plans, session_status
 from ..sound_sorting.rig import SoundSortingRig
 from ..sound_sorting.rig_devices import NS
 from .demos import write_demonstrations  # noqa: F401  (``miccheck synth unplugging``)
@@ -100,49 +99,24 @@ class UnpluggingRig(SoundSortingRig):
         return super().session(dataset, action_source, **kwargs)
 
 
-class ExpertSource:
+class ExpertSource(ScriptedSource):
     """The scripted expert as an action source (privileged: it reads the plug's position; ``mode`` and
     ``pull_seconds`` as :class:`UnplugExpert`; it hears the rig's microphone, the twin's when swapped).
     Its variation for scene i comes from ``rng([seed, i, 1])``, as in ``write_demonstrations``."""
 
     def __init__(self, rig: UnpluggingRig, *, mode: str = "listen", pull_seconds: float | None = None):
-        self.rig, self.mode, self.pull_seconds = rig, mode, pull_seconds
-        self.expert: UnplugExpert | None = None
-        self._t_ns = 0
+        super().__init__(rig)
+        self.mode, self.pull_seconds = mode, pull_seconds
 
     def begin_episode(self, plan: EpisodePlan, index: int) -> None:
-        rig = self.rig
-        self.expert = UnplugExpert(rig.sim, np.random.default_rng([rig.seed, rig.scene, 1]), mode=self.mode,
-                                   pull_seconds=self.pull_seconds)
-
-    def next_action(self, observation) -> np.ndarray:
-        self._t_ns = int(observation.time_ns)
-        step = observation.audio(self.rig.mic_name, 1.0 / self.rig.control_rate_hz)
-        return self.expert({"state": observation.state, "audio_block": step})
-
-    def episode_done(self) -> str | None:
-        return "done" if self.expert is not None and self.expert.done else None
-
-    def pop_events(self) -> list[tuple[int, str, dict]]:
-        return [(self._t_ns, kind, data) for kind, data in self.expert.pop_events()] if self.expert else []
+        self.expert = UnplugExpert(self.rig.sim, self.scene_rng(), mode=self.mode, pull_seconds=self.pull_seconds)
 
 
 def rollout_plans(*, episodes_per_condition: int, seed: int, conditions=CONDITIONS, max_seconds: float = ROLLOUT_SECONDS,
                   task: str | None = None) -> list[EpisodePlan]:
     """Scene i of each condition (seed ``(seed, i)``), all of one condition first."""
-    plans = []
-    for cond in conditions:
-        if cond not in CONDITIONS:
-            raise ValueError(f"unknown condition {cond!r} ({' or '.join(CONDITIONS)})")
-        for i in range(int(episodes_per_condition)):
-            labels = {**LABELS_BASE, "condition": cond, "scene": str(i), "scene_seed": f"{seed}-{i}"}
-            plans.append(EpisodePlan(float(max_seconds), labels, task=task, notes=NOTES))
-    return plans
-
-
-def _status(status):
-    stream = None if isinstance(status, bool) else status
-    return {"status": bool(status) or stream is not None, "status_stream": stream}
+    return condition_plans(conditions=conditions, known=CONDITIONS, episodes_per_condition=episodes_per_condition,
+                           seed=seed, max_seconds=max_seconds, task=task, labels_base=LABELS_BASE, notes=NOTES)
 
 
 def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, seed: int = 1000,
@@ -154,7 +128,7 @@ def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, se
     rig = UnpluggingRig(seed=seed, image_size=image_size, stop_on_outcome=True, swap_audio=swap_audio, **rig_kwargs)
     plans = rollout_plans(episodes_per_condition=episodes_per_condition, seed=seed, conditions=conditions,
                           max_seconds=max_seconds, task=task)
-    with rig.session(dataset, action_source, **_status(status)) as s:
+    with rig.session(dataset, action_source, **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 
 
@@ -162,8 +136,7 @@ def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_sec
                           image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
     """The listening expert through the session: episode i tight when i is even, scene ``(seed, i)``."""
     rig = UnpluggingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
-    plans = [EpisodePlan(float(max_seconds), {**LABELS_BASE, "condition": CONDITIONS[i % 2], "scene": str(i),
-                                              "scene_seed": f"{seed}-{i}"}, task=TASK, notes=NOTES)
-             for i in range(int(episodes))]
-    with rig.session(dataset, ExpertSource(rig), **_status(status)) as s:
+    plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
+                              task=TASK, labels_base=LABELS_BASE, notes=NOTES)
+    with rig.session(dataset, ExpertSource(rig), **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
