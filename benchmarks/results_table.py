@@ -119,13 +119,16 @@ def _ci(r: dict) -> str:
 
 
 def _train_time(r: dict) -> str:
-    """Wall time of the training epochs (``timing`` of bench_melcnn_paper.py), else blank."""
+    """Wall time of the training epochs (``timing`` of bench_melcnn_paper.py) and, where kept, the process's
+    CPU time (what the epochs cost, whatever else shared the machine); else blank."""
     t = r.get("timing") or {}
     if not t.get("train_seconds"):
         return ""
     epochs = round(t["train_seconds"] / t["seconds_per_epoch"]) if t.get("seconds_per_epoch") else None
+    cpu = t.get("cpu_seconds_per_epoch")
     return (f"{t['train_seconds'] / 60:.1f} min" + (f" for {epochs} epochs" if epochs else "")
-            + f" ({t['seconds_per_epoch']:.2f} s/epoch, {t.get('threads', '?')} thread(s))")
+            + f" ({t['seconds_per_epoch']:.2f} s/epoch, {t.get('threads', '?')} thread(s))"
+            + (f"; CPU {cpu:.2f} s/epoch, {cpu * epochs / 60:.1f} CPU-min" if cpu and epochs else ""))
 
 
 def _melcnn_rows(results: list[dict]) -> list[str]:
