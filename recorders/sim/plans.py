@@ -16,7 +16,7 @@ import numpy as np
 
 from ..session import EpisodePlan
 
-__all__ = ["ScriptedSource", "alternating_plans", "condition_plans", "session_status", "write_demonstrations_with"]
+__all__ = ["ScriptedSource", "alternating_plans", "condition_plans", "other_condition", "session_status", "write_demonstrations_with"]
 
 
 def condition_plans(*, conditions, known, episodes_per_condition: int, seed: int, max_seconds: float,
@@ -38,6 +38,11 @@ def alternating_plans(*, conditions, episodes: int, seed: int, max_seconds: floa
     return [EpisodePlan(float(max_seconds), {**labels_base, "condition": conditions[i % len(conditions)],
                                              "scene": str(i), "scene_seed": f"{seed}-{i}"}, task=task, notes=notes)
             for i in range(int(episodes))]
+
+
+def other_condition(conditions, condition: str) -> str:
+    """The other one of two ``conditions`` (a swapped-audio twin's)."""
+    return conditions[1 - conditions.index(condition)]
 
 
 def session_status(status) -> dict:

@@ -29,7 +29,8 @@ listening expert through the session, episode i soft when i is even, scene ``(se
 from __future__ import annotations
 
 from ...session import EpisodePlan, EpisodeResult
-from ..plans import ScriptedSource, alternating_plans, condition_plans, session_status, write_demonstrations_with
+from ..plans import (ScriptedSource, alternating_plans, condition_plans, other_condition, session_status,
+                     write_demonstrations_with)
 from ..sound_sorting.rig import SoundSortingRig
 from ..sound_sorting.rig_devices import NS
 from .env import PHASES, PickAndPourSim
@@ -47,19 +48,10 @@ TASK = "pick_and_pour"
 NOTES = "simulated pick-and-pour; gripper joint in percent (0 closed, 100 open = 70 mm)"
 
 
-def _other(condition: str) -> str:
-    return CONDITIONS[1 - CONDITIONS.index(condition)]
-
-
 class PickAndPourRig(SoundSortingRig):
     """The sound-sorting rig's devices and stepping over :class:`PickAndPourSim` (module docstring)."""
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        source = {"source": "PickAndPourSim"}  # what the episodes' stream metadata name as the device
-        self.cameras[self.camera_name].device_info = lambda: dict(source)
-        mic = self.audio[self.mic_name]
-        mic.device_info = lambda: {**source, "blocksize": mic.blocksize}
+    SIM_SOURCE = "PickAndPourSim"
 
     def _sim(self, condition: str, start_ns: int) -> PickAndPourSim:
         return PickAndPourSim((self.seed, self.scene), condition, image_size=self.image_size,
@@ -78,7 +70,7 @@ class PickAndPourRig(SoundSortingRig):
         t0 = int(obs["time_ns"])
         self.twin, self.twin_diverged_step = None, None
         if self.swap_audio:
-            self.twin = self._sim(_other(cond), start)
+            self.twin = self._sim(other_condition(CONDITIONS, cond), start)
             self.twin.reset()
         self.follower.target = self.sim.q.copy()
         self._events = []

@@ -79,6 +79,8 @@ class SoundSortingRig:
     microphone hears a twin of the scene with the other condition (the swapped-audio control).
     """
 
+    SIM_SOURCE = "SoundSortingSim"  # what the devices' info (stored in every episode) names as the source
+
     def __init__(self, *, seed: int = 0, image_size: tuple[int, int] = (96, 128), camera_fps: float = 30.0,
                  control_rate_hz: float = 50.0, audio_rate: int = 48000, audio_block: int = 1024,
                  camera: str = "front", mic: str = "pin_mic", stop_on_outcome: bool = True,
@@ -97,8 +99,8 @@ class SoundSortingRig:
         self.clock = SimClock(self)
         self.follower = SimFollower(self)
         h, w = self.image_size
-        self.cameras = {camera: SimCamera(camera, w, h, camera_fps)}
-        self.audio = {mic: SimMicrophone(mic, audio_rate, audio_block)}
+        self.cameras = {camera: SimCamera(camera, w, h, camera_fps, source=self.SIM_SOURCE)}
+        self.audio = {mic: SimMicrophone(mic, audio_rate, audio_block, source=self.SIM_SOURCE)}
         self._t_ns = 0  # the clock before the first scene
         self._events: list[tuple[int, str, dict]] = []
         self._cam_t0 = 0

@@ -61,8 +61,9 @@ class SimFollower:
 class SimCamera:
     """Frames the rig renders at the camera's own times (``publish``); the camera interface of the session."""
 
-    def __init__(self, name: str, width: int, height: int, fps: float):
+    def __init__(self, name: str, width: int, height: int, fps: float, source: str = "SoundSortingSim"):
         self.name, self.width, self.height, self.fps = name, int(width), int(height), float(fps)
+        self.source = source  # the simulator the stream metadata names as the device
         self.delivered = self.dropped = 0
         self.last_frame_ns: int | None = None
         self.error: str | None = None
@@ -78,7 +79,7 @@ class SimCamera:
         return CameraSpec(width=self.width, height=self.height, fps=self.fps, device=self.device_info())
 
     def device_info(self) -> dict:
-        return {"source": "SoundSortingSim"}
+        return {"source": self.source}
 
     def publish(self, rgb: np.ndarray, time_ns: int) -> None:
         self._latest = Frame(self.delivered, int(time_ns), rgb, None)
@@ -105,8 +106,10 @@ class SimMicrophone:
 
     latency_ns = 0
 
-    def __init__(self, name: str, sample_rate: int, blocksize: int, history_s: float = 2.0):
+    def __init__(self, name: str, sample_rate: int, blocksize: int, history_s: float = 2.0,
+                 source: str = "SoundSortingSim"):
         self.name, self.sample_rate, self.blocksize, self.channels = name, int(sample_rate), int(blocksize), 1
+        self.source = source  # the simulator the stream metadata names as the device
         self.history_n = int(round(history_s * sample_rate))
         self.level_dbfs = -np.inf
         self.last_arrival_ns: int | None = None
@@ -119,7 +122,7 @@ class SimMicrophone:
         return AudioSpec(self.sample_rate, 1, self.device_info())
 
     def device_info(self) -> dict:
-        return {"source": "SoundSortingSim", "blocksize": self.blocksize}
+        return {"source": self.source, "blocksize": self.blocksize}
 
     def reset(self, sim, now_ns: int | None) -> None:
         """A new episode: no pending samples, silence in the history (the stream restarts at sample 0)."""

@@ -23,7 +23,7 @@ listening expert through the session, episode i tight when i is even, scene ``(s
 from __future__ import annotations
 
 from ...session import EpisodePlan, EpisodeResult
-from ..plans import ScriptedSource, alternating_plans, condition_plans, session_status
+from ..plans import ScriptedSource, alternating_plans, condition_plans, other_condition, session_status
 from ..sound_sorting.rig import SoundSortingRig
 from ..sound_sorting.rig_devices import NS
 from .demos import write_demonstrations  # noqa: F401  (``miccheck synth unplugging``)
@@ -41,19 +41,10 @@ NOTES = "simulated unplugging; gripper joint in percent (0 closed, 100 open)"
 TASK = "unplugging"
 
 
-def other(condition: str) -> str:
-    return CONDITIONS[1 - CONDITIONS.index(condition)]
-
-
 class UnpluggingRig(SoundSortingRig):
     """The sound-sorting rig's devices and clock over :class:`UnpluggingSim` (module docstring)."""
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        # the devices' info, stored in every episode, names this simulator
-        cam, mic = self.cameras[self.camera_name], self.audio[self.mic_name]
-        cam.device_info = lambda: {"source": "UnpluggingSim"}
-        mic.device_info = lambda: {"source": "UnpluggingSim", "blocksize": mic.blocksize}
+    SIM_SOURCE = "UnpluggingSim"  # the devices' info, stored in every episode, names this simulator
 
     def begin_episode(self, plan: EpisodePlan, index: int) -> None:
         cond = plan.labels.get("condition")
@@ -70,7 +61,7 @@ class UnpluggingRig(SoundSortingRig):
         t0 = int(obs["time_ns"])
         self.twin, self.twin_diverged_step = None, None
         if self.swap_audio:
-            self.twin = make(other(cond))
+            self.twin = make(other_condition(CONDITIONS, cond))
             self.twin.reset()
         self.follower.target = self.sim.q.copy()
         self._events = []
