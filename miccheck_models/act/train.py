@@ -194,9 +194,10 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
     if cache is None:
         cache = len(view) * sample_nbytes(view[0]) <= tc.cache_max_gb * 2**30
     if device.type == "cpu":
-        # Leave the cores the loader workers need: oversubscribed OpenMP threads spin and crawl.
+        # Leave the cores the loader workers need: oversubscribed OpenMP threads spin and crawl. Never more
+        # threads than torch already has (OMP_NUM_THREADS=1 lets two trainings share a 2-core machine).
         busy = 0 if cache else tc.num_workers
-        torch.set_num_threads(max(1, (os.cpu_count() or 1) // world - busy))
+        torch.set_num_threads(max(1, min(torch.get_num_threads(), (os.cpu_count() or 1) // world - busy)))
     if cache:
         frames = InMemoryFrames(view, num_workers=tc.num_workers, progress=progress and rank == 0)
         if device.type == "cuda":

@@ -1,0 +1,132 @@
+"""The paper's audio ablation on a simulated task: ACT vision+audio vs vision-only, trained on the same
+demonstrations, evaluated closed loop as recorded rollouts on unseen scenes, with the swapped-audio control.
+
+    python benchmarks/bench_sim_act.py --task material-sorting|unplugging|sound-sorting|pick-and-pour
+        [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 4000] [--episodes 15]
+        [--only audio|vision] [--no-swap-control] [--steps N]
+
+Every step is the command a user runs (each printed with its time):
+
+    miccheck synth TASK DATA --episodes 20 --seed DEMO_SEED        (the paper's protocol: 10 per condition)
+    miccheck train act --dataset DATA --out RUN --preset TASK [--no-audio]
+    miccheck eval act RUN --sim TASK --episodes N --seed S [--swap-audio]
+
+The default, 15 scenes x 2 conditions = 30 rollouts per arm on scene seed 4000 (never used to choose a
+preset), matches the issue's 30 episodes per arm. Per arm: success per condition and overall with Wilson
+95% intervals, failure classes counted apart, scene pairs (for a task with bins, the vision ceiling: one
+success per pair), and for the audio arm the swapped-audio rollouts (each scene heard under the other
+condition: for a task with bins, how many decisions follow the fed audio). A run or an evaluation already in
+--work is reused, not repeated. Writes ``benchmarks/results/act_<task>_demos<D>_scene<S>[_<arm>].json``
+(command, seeds, commit, date, machine, threads, load average, every command's time). pick-and-pour has its
+own benchmark with the grasp table (``bench_pick_and_pour_act.py``). ACT training takes 25+ min per arm on
+a 2-core CPU.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.reproduce_act_preset import machine  # noqa: E402
+
+MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
+
+
+def run(cmd: list[str], log: list[dict]) -> None:
+    shown = " ".join(["miccheck", *cmd[len(MICCHECK):]])
+    print(f"$ {shown}", flush=True)
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    log.append({"command": shown, "seconds": round(time.perf_counter() - t, 1)})
+    print(f"  ({log[-1]['seconds']:.0f} s)", flush=True)
+
+
+def main(argv=None) -> int:
+    from recorders.sim.tasks import TASKS
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--task", required=True, choices=sorted(TASKS))
+    ap.add_argument("--work", type=Path, help="default: runs/TASK")
+    ap.add_argument("--demo-seed", type=int, default=0)
+    ap.add_argument("--demos", type=int, default=20)
+    ap.add_argument("--scene-seed", type=int, default=4000)
+    ap.add_argument("--episodes", type=int, default=15, help="evaluation scenes per condition")
+    ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
+    ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
+    ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+
+    from miccheck_data import Dataset
+    from miccheck_data.rollouts import format_table, success_table
+
+    task = args.task
+    work = args.work or ROOT / "runs" / task
+    load_before = os.getloadavg()
+    print(f"load average before: {load_before}", flush=True)
+    t0 = time.perf_counter()
+    log: list[dict] = []
+    data = work / f"demos{args.demo_seed}_n{args.demos}"
+    if not (data / "manifest.json").exists():
+        run([*MICCHECK, "synth", task, str(data), "--episodes", str(args.demos), "--seed", str(args.demo_seed)], log)
+    demos = Dataset.open(data).entries
+    steps = [] if args.steps is None else ["--steps", str(args.steps)]
+    arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
+    tables = {}
+    for arm, (key, flag) in arms.items():
+        if args.only and args.only != key:
+            continue
+        run_dir = work / (f"act_{key}_demos{args.demo_seed}" + (f"_steps{args.steps}" if args.steps else ""))
+        if not (run_dir / "train_result.json").exists():
+            resume = ["--resume"] if (run_dir / "checkpoint.pt").exists() else []
+            run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", task,
+                 *flag, *steps, *resume], log)
+        train = json.loads((run_dir / "train_result.json").read_text())
+        for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
+            out = run_dir / (f"eval_{task}_seed{args.scene_seed}" + ("_swapped_audio" if swap else ""))
+            if not (out / f"eval_{task.replace('-', '_')}.json").exists():
+                run([*MICCHECK, "eval", "act", str(run_dir), "--sim", task, "--episodes", str(args.episodes),
+                     "--seed", str(args.scene_seed), "--out", str(out), "--no-video",
+                     *(["--swap-audio"] if swap else [])], log)
+            table = success_table(out / "rollouts")
+            table.pop("details")
+            table["train_seconds"] = train.get("seconds")
+            tables[arm + (" (swapped audio)" if swap else "")] = table
+    for name, table in tables.items():
+        print(f"{name}: ACT preset {task}, {len(demos)} demos (seed {args.demo_seed}), scene seed {args.scene_seed}")
+        print(format_table(table))
+    elapsed = time.perf_counter() - t0
+    print(f"took {elapsed:.0f} s")
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
+    result = {
+        "name": f"act_{task}_demos{args.demo_seed}_scene{args.scene_seed}",
+        "kind": "sim_act", "task": task, "preset": task,
+        "command": " ".join(["python", "benchmarks/bench_sim_act.py", *(argv if argv is not None else sys.argv[1:])]),
+        "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
+        "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes, "steps": args.steps,
+        "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
+        "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(), "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
+        "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        "seconds": round(elapsed, 1), "commands": log, "arms": tables,
+    }
+    args.results.mkdir(parents=True, exist_ok=True)
+    path = args.results / f"{result['name']}{'_' + args.only if args.only else ''}.json"
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"results: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
