@@ -262,6 +262,38 @@ def _sim_experts_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _sim_act_section(results: list[dict]) -> str:
+    """ACT on the simulated tasks (``bench_sim_act.py``): vision+audio, vision-only and the swapped-audio control."""
+    results = [r for r in results if r.get("kind") == "sim_act"]
+    if not results:
+        return ""
+    rows = ["## ACT closed loop (simulated material sorting, unplugging)", "",
+            "`python benchmarks/bench_sim_act.py --task TASK`: 20 demonstrations (10 per condition), both arms trained "
+            "on them with the task's preset, recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
+            "never used to choose the preset; k/n with 95% Wilson intervals. Failures are counted apart. Swapped "
+            "audio: for a task with bins, grasped rollouts whose bin follows the fed audio; without bins, the "
+            "success rate under the other condition's audio.", "",
+            "| result | task | arm | demos (ok) | scene seed | per condition | overall | failures | scene pairs | "
+            "train s | command | commit | date | load avg |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    skip = {"episodes", "successes", "success_rate", "ci95", "unjudged"}
+    for r in results:
+        for arm, t in r["arms"].items():
+            conds = "; ".join(f"{c} {_rate(v)}" for c, v in t["conditions"].items())
+            o = t["overall"]
+            fails = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in o.items() if k not in skip and v)
+            f = t.get("swapped_audio")
+            if f and "follow_rate" in f:
+                fails += f"; follows audio {_rate({'successes': f['follows_audio'], 'episodes': f['grasped'], 'ci95': f['ci95']})}"
+            sp = t["scene_pairs"]
+            pairs = (f"{sp['pairs']}: both {sp['all']}, neither {sp['none']}"
+                     + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
+            rows.append(f"| `{r['name']}` | {r['task']} | {arm} | {r['demos']} ({r['demo_successes']}) | "
+                        f"{', '.join(map(str, r['scene_seeds']))} | {conds} | {_rate(o)} | {fails} | {pairs} | "
+                        f"{t.get('train_seconds') or ''} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
+                        f"{r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def _train_overhead_section(results: list[dict]) -> str:
     """Trainer against model-only rate (``bench_train_overhead.py``)."""
     results = [r for r in results if r.get("kind") == "train_overhead"]
@@ -417,7 +449,8 @@ def render() -> str:
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
             + _listen_section(results) + _sim_speed_section(results) + _sim_experts_section(results)
-            + _pour_experts_section(results) + _pour_act_section(results) + _train_overhead_section(results)
+            + _pour_experts_section(results) + _pour_act_section(results) + _sim_act_section(results)
+            + _train_overhead_section(results)
             + _vs_lerobot_section(results))
 
 

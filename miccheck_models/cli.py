@@ -55,7 +55,7 @@ def train_config_from_args(args):
     return ACTTrainConfig.from_preset(
         args.preset, steps=args.steps, batch_size=args.batch_size, chunk_size=args.chunk_size,
         audio_window_s=args.audio_window, audio_tokens=args.audio_tokens, oversample_motion=args.oversample_motion,
-        n_action_steps=args.n_action_steps, use_audio=not args.no_audio, camera=args.camera,
+        n_action_steps=args.n_action_steps, image_shift_px=args.image_shift, use_audio=not args.no_audio, camera=args.camera,
         num_workers=args.workers, device=args.device, seed=args.seed)
 
 
@@ -154,6 +154,8 @@ def add_train_act_arguments(a) -> None:
                    help="draw frames with weight 1 + K * (chunk acceleration / mean): fast, brief motions more often")
     g.add_argument("--n-action-steps", type=positive(int),
                    help="actions executed from each chunk before predicting again, saved with the policy")
+    g.add_argument("--image-shift", type=non_negative(int), metavar="PX",
+                   help="shift each training image by a random [-PX, PX] pixels on both axes (0: off)")
     a.add_argument("--workers", type=non_negative(int), default=2)
     a.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda when present, else cpu; on cuda bfloat16 "
                                     "mixed precision; torchrun -m miccheck_models.act.train for several GPUs)")

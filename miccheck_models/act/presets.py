@@ -58,6 +58,7 @@ class ACTPreset:
         oversample_motion: K of ``ACTTrainConfig.oversample_motion`` (0: uniform sampling).
         n_action_steps: actions executed from each chunk before predicting again (None: whole chunks).
         temporal_ensemble_coeff: ACT's temporal ensembling coefficient (None: off).
+        image_shift_px: ``ACTTrainConfig.image_shift_px``, random shifts of the training images (0: off).
     """
 
     name: str
@@ -72,6 +73,7 @@ class ACTPreset:
     oversample_motion: float = 0.0
     n_action_steps: int | None = None
     temporal_ensemble_coeff: float | None = None
+    image_shift_px: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "model", MappingProxyType(dict(self.model)))
@@ -97,7 +99,7 @@ class ACTPreset:
     def describe(self) -> str:
         """``summary`` plus the preset's own view, training and evaluation values (for ``--help``)."""
         names = ("chunk_size", "audio_window_s", "audio_tokens", "image_size", "steps", "batch_size",
-                 "oversample_motion", "n_action_steps", "temporal_ensemble_coeff")
+                 "oversample_motion", "n_action_steps", "temporal_ensemble_coeff", "image_shift_px")
         values = [f"{n}={getattr(self, n)}" for n in names if getattr(self, n) not in (None, 0.0)]
         return f"{self.summary}: {', '.join(values)}"
 

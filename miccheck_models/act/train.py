@@ -41,7 +41,7 @@ from .presets import DEFAULT_PRESET, get_preset
 
 # Fields of ACTTrainConfig that a preset fills when they are None.
 RECIPE_FIELDS = ("steps", "batch_size", "chunk_size", "audio_window_s", "audio_tokens", "image_size",
-                 "oversample_motion", "n_action_steps", "temporal_ensemble_coeff")
+                 "oversample_motion", "n_action_steps", "temporal_ensemble_coeff", "image_shift_px")
 
 
 @dataclass
@@ -63,14 +63,15 @@ class ACTTrainConfig:
     oversample_motion: float | None = None
     n_action_steps: int | None = None  # saved in the policy's config: what `miccheck eval act` executes
     temporal_ensemble_coeff: float | None = None
+    # Shift each training image by a random whole number of pixels in [-p, p] on both axes, edges repeated
+    # (DrQ's random shift): with 20 demonstrations the policy otherwise learns the training scenes' cap
+    # positions, not where the cap is. 0: off.
+    image_shift_px: int | None = None
     # --- what to train on ---
     use_audio: bool = True  # False: the paper's ablation (no audio tokens)
     camera: str | None = None  # default: every camera of the dataset
     # --- experiments no preset uses (Python API only) ---
     state_velocity: bool = False  # append joint velocities to the state (made grasps fail, measured)
-    # Shift each training image by a random whole number of pixels in [-p, p] on both axes, edges repeated
-    # (DrQ's random shift). Not yet evaluated in closed loop. 0: off.
-    image_shift_px: int = 0
     model_overrides: dict[str, Any] = field(default_factory=dict)  # other ACTConfig fields, e.g. decoder_input
     # --- how to run (not part of a recipe) ---
     num_workers: int = 2

@@ -62,7 +62,8 @@ def test_help_lists_the_recipe_not_the_experiments(capsys):
         main(["train", "act", "--help"])
     text = capsys.readouterr().out
     assert "--preset" in text and "sound-sorting" in text and "--n-action-steps" in text
-    for experiment in ("--state-velocity", "--image-shift", "decoder", "paired"):
+    assert "--image-shift" in text  # a recipe field (ACTPreset.image_shift_px), so an override
+    for experiment in ("--state-velocity", "decoder", "paired"):
         assert experiment not in text
     # ... which stay in the Python API
     tc = ACTTrainConfig.from_preset("small", state_velocity=True, image_shift_px=2,
@@ -124,3 +125,15 @@ def test_evaluation_runs_the_simulator_at_the_runs_rates_and_window(tmp_path, mo
     s = evaluate_act_sim(run, episodes_per_condition=1, max_seconds=0.12, save_frames=False)
     assert (seen["control_rate_hz"], seen["audio_rate"], seen["audio_s"]) == (25.0, 16_000, 1.0)
     assert seen["image_size"] == (96, 128) and s["audio_rate"] == 16_000 and seen["max_seconds"] == 0.12
+
+
+def test_image_shift_is_a_preset_field_the_cli_overrides():
+    from miccheck_data.cli import build_parser
+    from miccheck_models.cli import train_config_from_args
+
+    assert ACTTrainConfig.from_preset("small").image_shift_px == 0
+    args = build_parser().parse_args(["train", "act", "--dataset", "d", "--out", "o", "--preset", "small",
+                                      "--image-shift", "3"])
+    assert train_config_from_args(args).image_shift_px == 3
+    args = build_parser().parse_args(["train", "act", "--dataset", "d", "--out", "o", "--preset", "small"])
+    assert train_config_from_args(args).image_shift_px == 0
