@@ -3,12 +3,12 @@ demonstrations, evaluated closed loop as recorded rollouts on unseen scenes, wit
 
     python benchmarks/bench_sim_act.py --task material-sorting|unplugging|sound-sorting|pick-and-pour
         [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 4000] [--episodes 15]
-        [--only audio|vision] [--no-swap-control] [--steps N]
+        [--only audio|vision] [--no-swap-control] [--steps N] [--image-shift PX]
 
 Every step is the command a user runs (each printed with its time):
 
     miccheck synth TASK DATA --episodes 20 --seed DEMO_SEED        (the paper's protocol: 10 per condition)
-    miccheck train act --dataset DATA --out RUN --preset TASK [--no-audio]
+    miccheck train act --dataset DATA --out RUN --preset TASK [--no-audio] [--image-shift PX]
     miccheck eval act RUN --sim TASK --episodes N --seed S [--swap-audio]
 
 The default, 15 scenes x 2 conditions = 30 rollouts per arm on scene seed 4000 (never used to choose a
@@ -63,6 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
     ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
+    ap.add_argument("--image-shift", type=int, help="random image shift in pixels (default: the preset's)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
@@ -80,16 +81,18 @@ def main(argv=None) -> int:
         run([*MICCHECK, "synth", task, str(data), "--episodes", str(args.demos), "--seed", str(args.demo_seed)], log)
     demos = Dataset.open(data).entries
     steps = [] if args.steps is None else ["--steps", str(args.steps)]
+    shift = [] if args.image_shift is None else ["--image-shift", str(args.image_shift)]
+    variant = (f"_steps{args.steps}" if args.steps else "") + ("" if args.image_shift is None else f"_shift{args.image_shift}")
     arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
     tables = {}
     for arm, (key, flag) in arms.items():
         if args.only and args.only != key:
             continue
-        run_dir = work / (f"act_{key}_demos{args.demo_seed}" + (f"_steps{args.steps}" if args.steps else ""))
+        run_dir = work / f"act_{key}_demos{args.demo_seed}{variant}"
         if not (run_dir / "train_result.json").exists():
             resume = ["--resume"] if (run_dir / "checkpoint.pt").exists() else []
             run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", task,
-                 *flag, *steps, *resume], log)
+                 *flag, *steps, *shift, *resume], log)
         train = json.loads((run_dir / "train_result.json").read_text())
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             out = run_dir / (f"eval_{task}_seed{args.scene_seed}" + ("_swapped_audio" if swap else ""))
@@ -110,11 +113,12 @@ def main(argv=None) -> int:
     dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
                                 capture_output=True, text=True).stdout.strip())
     result = {
-        "name": f"act_{task}_demos{args.demo_seed}_scene{args.scene_seed}",
+        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}",
         "kind": "sim_act", "task": task, "preset": task,
         "command": " ".join(["python", "benchmarks/bench_sim_act.py", *(argv if argv is not None else sys.argv[1:])]),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
         "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes, "steps": args.steps,
+        "image_shift_px": args.image_shift if args.image_shift is not None else "preset",
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
         "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": machine(), "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
