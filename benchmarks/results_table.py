@@ -284,10 +284,16 @@ def _sim_act_section(results: list[dict]) -> str:
             f = t.get("swapped_audio")
             if f and "follow_rate" in f:
                 fails += f"; follows audio {_rate({'successes': f['follows_audio'], 'episodes': f['grasped'], 'ci95': f['ci95']})}"
+            g = (t.get("grasp_closes") or {}).get("missed")
+            if g and g["closed"]:
+                fails += (f"; misses closed {g['miss_mm']['median']:.0f} mm off (median; radius "
+                          f"{t['grasp_closes']['radius_mm']:.0f})")
             sp = t["scene_pairs"]
             pairs = (f"{sp['pairs']}: both {sp['all']}, neither {sp['none']}"
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
-            rows.append(f"| `{r['name']}` | {r['task']} | {arm} | {r['demos']} ({r['demo_successes']}) | "
+            shift = r.get("image_shift_px")
+            shown = arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
+            rows.append(f"| `{r['name']}` | {r['task']} | {shown} | {r['demos']} ({r['demo_successes']}) | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {conds} | {_rate(o)} | {fails} | {pairs} | "
                         f"{t.get('train_seconds') or ''} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
                         f"{r['load_average_before'][0]:.1f} |")

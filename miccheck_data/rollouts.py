@@ -10,6 +10,10 @@ A rollout is an episode like any other; what this module reads of each one:
   one, e.g. an arm rollout nobody marked, is counted as ``unjudged`` and left out of the rates);
 * label ``grasped`` (``true`` / ``false``), else whether there is a ``grasp`` event (the jaws closed on
   the cap; none: a grasp failure); events ``rattle_impact`` (screw impacts, counted) and ``decision``;
+* events ``jaws_closed`` (optional; ``miss_mm``: how far the tool point was from the object's grasp point
+  when the jaws closed on nothing or on it, ``radius_mm``: the most that grasps): the closest close of
+  each rollout (``closest_close_mm``), so a table can say whether its grasp misses are near misses
+  (localisation) or the jaws never closing at all (``grasp_closes``);
 * label ``bins`` (optional): the outcomes that are a decision, comma-separated, or ``none`` (a task without
   a bin decision: no chance, no bin ceiling); without it ``BINS``;
 * label ``failure`` (optional): a failed episode's kind as the task names it (pick-and-pour: ``crushed``,
@@ -41,7 +45,8 @@ import math
 from .dataset import Dataset
 from .reader import EpisodeReader
 
-__all__ = ["BINS", "wilson", "episode_bins", "episode_outcome", "follows_audio", "success_table", "format_table"]
+__all__ = ["BINS", "wilson", "episode_bins", "episode_outcome", "follows_audio", "grasp_closes", "success_table",
+           "format_table"]
 
 #: Outcomes that are a decision (a bin); any other outcome is a cap that ended in no bin.
 BINS = ("left", "right")
@@ -66,7 +71,8 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
     """One rollout as a row of the table: ``episode_id``, ``condition``, ``scene``, ``outcome``, ``success``
     (bool), ``grasped`` (bool), ``failure`` (None, ``grasp_missed``, ``wrong_bin`` or ``dropped``),
     ``decision`` (the ``bin`` of a ``decision`` event, else None), ``impacts`` (int), ``steps`` (control rows),
-    ``duration_s``, ``audio_condition`` (the audio fed), ``audio_bin`` (its bin, None unknown) and
+    ``duration_s``, ``closest_close_mm`` (the nearest the tool point was to the object when the jaws
+    closed; None: no ``jaws_closed`` event), ``grasp_radius_mm``, ``audio_condition`` (the audio fed), ``audio_bin`` (its bin, None unknown) and
     ``swapped`` (``audio_condition != condition``)."""
     labels = ep.labels
     events = ep.events()
@@ -77,6 +83,7 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
         said = said or [e.data.get("where") for e in events if e.kind == "cap_landed"]
         outcome = str(said[-1]) if said and said[-1] else "none"
     decisions = [e.data.get("bin") for e in events if e.kind == "decision"]
+    closes = [e.data for e in events if e.kind == "jaws_closed" and "miss_mm" in e.data]
     success = None if ep.success is None else bool(ep.success)
     said = labels.get("grasped", "")
     grasped = said == "true" if said in ("true", "false") else "grasp" in kinds
@@ -90,7 +97,9 @@ def episode_outcome(ep: EpisodeReader, *, bins=BINS) -> dict:
             "swapped": audio_condition != condition, **{"episode_id": ep.episode_id, "condition": labels.get("condition", ""),
             "scene": labels.get("scene", NO_SCENE), "outcome": outcome, "success": success, "grasped": grasped,
             "failure": failure, "decision": decisions[-1] if decisions else None,
-            "impacts": kinds.count("rattle_impact"), "steps": len(ep.robot) if ep.has_robot else 0,
+            "impacts": kinds.count("rattle_impact"),
+            "closest_close_mm": min((float(c["miss_mm"]) for c in closes), default=None),
+            "grasp_radius_mm": float(closes[0]["radius_mm"]) if closes and "radius_mm" in closes[0] else None, "steps": len(ep.robot) if ep.has_robot else 0,
             "duration_s": round(ep.duration_s, 3)}}
 
 
@@ -162,6 +171,7 @@ def success_table(dataset, *, episode_ids=None, bins=None) -> dict:
              {"episodes", "grasped", "follows_audio" (grasped, in the bin the fed audio asks for),
               "against_audio" (grasped, in the other bin), "no_bin", "follow_rate" (of grasped),
               "ci95", "by_condition": {cond: same keys}} (without bins only {"episodes"}),
+         "grasp_closes" (only when the rollouts recorded ``jaws_closed`` events): :func:`grasp_closes`,
          "details": [episode_outcome(...) rows, ordered by condition, then scene]}
 
     ``bins``: the outcomes that are a decision; None: the episodes' ``bins`` label (``episode_bins``), the
@@ -214,8 +224,35 @@ def success_table(dataset, *, episode_ids=None, bins=None) -> dict:
             c: follows_audio([r for r in swapped if r["condition"] == c], bins) for c in conditions}}
     elif swapped:  # no bin to follow: the control is the success rate itself (``conditions``)
         table["swapped_audio"] = {"episodes": len(swapped)}
+    closes = grasp_closes(rows)
+    if closes:
+        table["grasp_closes"] = closes
     table["details"] = rows
     return table
+
+
+def grasp_closes(rows: list[dict]) -> dict:
+    """Where the jaws closed, from rows of :func:`episode_outcome` that recorded ``jaws_closed`` events
+    ({} when none did): for the grasp misses, how many closed at all (``closed``) and their closest close
+    (``miss_mm``: median, min, max); for the grasped rollouts the median offset of the close that held;
+    ``radius_mm`` the grasp radius. Misses a few mm beyond the radius are localisation errors."""
+    if not any(r.get("closest_close_mm") is not None for r in rows):
+        return {}
+
+    def spread(values: list[float]) -> dict:
+        values = sorted(values)
+        if not values:
+            return {"median": None, "min": None, "max": None}
+        mid = len(values) // 2
+        median = values[mid] if len(values) % 2 else (values[mid - 1] + values[mid]) / 2
+        return {"median": round(median, 2), "min": round(values[0], 2), "max": round(values[-1], 2)}
+
+    missed = [r for r in rows if r["failure"] == "grasp_missed"]
+    near = [r["closest_close_mm"] for r in missed if r.get("closest_close_mm") is not None]
+    held = [r["closest_close_mm"] for r in rows if r["grasped"] and r.get("closest_close_mm") is not None]
+    radius = next((r["grasp_radius_mm"] for r in rows if r.get("grasp_radius_mm") is not None), None)
+    return {"radius_mm": radius, "missed": {"rollouts": len(missed), "closed": len(near), "miss_mm": spread(near)},
+            "grasped": {"rollouts": sum(bool(r["grasped"]) for r in rows), "offset_mm": spread(held)}}
 
 
 _COUNT_KEYS = {"episodes", "successes", "success_rate", "ci95", "unjudged", *FAILURES}
@@ -255,5 +292,13 @@ def format_table(table: dict) -> str:
         out.append(f"  swapped audio: {f['episodes']} rollouts fed the other condition's audio; of {f['grasped']} "
                    f"grasped, {f['follows_audio']} went to the audio's bin ({rate} [{f['ci95'][0]:.2f}, "
                    f"{f['ci95'][1]:.2f}]), {f['against_audio']} to the other, {f['no_bin']} to no bin")
+    g = table.get("grasp_closes")
+    if g and g["missed"]["rollouts"]:
+        m = g["missed"]
+        where = (f"; closest close median {m['miss_mm']['median']:.1f} mm from the object "
+                 f"[{m['miss_mm']['min']:.1f}, {m['miss_mm']['max']:.1f}]" if m["closed"] else "")
+        held = g["grasped"]["offset_mm"]["median"]
+        out.append(f"  grasp misses: {m['rollouts']}, jaws closed in {m['closed']}{where}; grasp radius "
+                   f"{g['radius_mm']:.0f} mm" + (f"; held grasps closed {held:.1f} mm off (median)" if held is not None else ""))
     out.append("  missed: never held the cap; wrong bin: held it, chose the other bin; dropped: held it, no bin")
     return "\n".join(out)

@@ -13,7 +13,7 @@ from miccheck_data.rollouts import format_table, success_table, wilson
 
 
 def add_rollout(ds, condition, scene, *, outcome=None, success, grasp=True, landed=None, impacts=0, seed=0,
-                audio=None):
+                audio=None, closes=()):
     """One short real episode labelled like a recorded sound-sorting rollout (``audio``: (condition, bin)
     of the audio fed, as the rig labels a rollout)."""
     labels = {"task": "sound_sorting", "condition": condition, "scene": str(scene)}
@@ -24,6 +24,8 @@ def add_rollout(ds, condition, scene, *, outcome=None, success, grasp=True, land
 
     def make(**kw):
         wr = ds.new_episode(**kw)
+        for j, miss in enumerate(closes):  # where the jaws closed, as the simulators record it
+            wr.add_event(T0 + 5_000 + j, "jaws_closed", miss_mm=miss, radius_mm=14.0)
         if grasp:
             wr.add_event(T0 + 10_000, "grasp")
         for j in range(impacts):
@@ -124,6 +126,26 @@ def test_swapped_audio_rollouts_count_whether_decisions_follow_the_audio(rollout
     sp = t["scene_pairs"]  # swapped episodes pair with swapped ones: scenes 0 and 1 once more
     assert sp["pairs"] == 5 and [s.get("swapped_audio", False) for s in sp["scenes"]][-2:] == [True, True]
     assert "of 3 grasped, 2 went to the audio's bin" in format_table(t)
+
+
+def test_grasp_misses_say_how_far_the_jaws_closed_from_the_object(tmp_path, rollouts):
+    assert "grasp_closes" not in success_table(rollouts)  # no jaws_closed events: nothing to say
+    ds = Dataset.create(tmp_path / "closes")
+    add_rollout(ds, "film", 0, outcome="none", success=False, grasp=False, closes=(31.0, 18.5))  # closest 18.5
+    add_rollout(ds, "film", 1, outcome="none", success=False, grasp=False, closes=(22.5,))
+    add_rollout(ds, "paper", 0, outcome="none", success=False, grasp=False)  # never closed the jaws
+    add_rollout(ds, "paper", 1, outcome="right", success=True, closes=(3.0,))
+    t = success_table(ds)
+    g = t["grasp_closes"]
+    assert g["radius_mm"] == 14.0 and g["missed"]["rollouts"] == 3 and g["missed"]["closed"] == 2
+    assert g["missed"]["miss_mm"] == {"median": 20.5, "min": 18.5, "max": 22.5}
+    assert g["grasped"] == {"rollouts": 1, "offset_mm": {"median": 3.0, "min": 3.0, "max": 3.0}}
+    rows = {(r["condition"], r["scene"]): r for r in t["details"]}
+    assert rows["film", "0"]["closest_close_mm"] == 18.5 and rows["paper", "0"]["closest_close_mm"] is None
+    text = format_table(t)
+    assert "grasp misses: 3, jaws closed in 2; closest close median 20.5 mm from the object [18.5, 22.5]" in text
+    assert "grasp radius 14 mm; held grasps closed 3.0 mm off" in text, text
+    json.dumps(t)
 
 
 def test_recorded_rollouts_open_in_info(rollouts):

@@ -138,7 +138,9 @@ class PickAndPourSim(SoundSortingSim):
         d = props.diameter_mm
         if self.cap_state == "resting" and w_set < d <= w_prev:
             centre = self.cap
-            if np.linalg.norm(tool - centre) < GRASP_RADIUS and abs(self.axis[2]) > 0.99:
+            miss = float(np.linalg.norm(tool - centre))
+            self._emit(t_end, "jaws_closed", miss_mm=round(1e3 * miss, 2), radius_mm=round(1e3 * GRASP_RADIUS, 2))
+            if miss < GRASP_RADIUS and abs(self.axis[2]) > 0.99:
                 self.cap_state = "held"
                 self.grasp_count += 1
                 frame = gripper_frame(self.q)

@@ -192,7 +192,9 @@ class SoundSortingSim:
         elif self.cap_state == "resting" and self.q_prev[5] >= CAP_GRIP_OPENING > self.q[5]:
             # The jaws just closed past the cap's width: if the cap is between them, they stop on it.
             centre = self.cap + np.array([0.0, 0.0, CAP_HEIGHT / 2])
-            if np.linalg.norm(tool - centre) < GRASP_RADIUS:
+            miss = float(np.linalg.norm(tool - centre))
+            self._emit(t_end, "jaws_closed", miss_mm=round(1e3 * miss, 2), radius_mm=round(1e3 * GRASP_RADIUS, 2))
+            if miss < GRASP_RADIUS:
                 self.cap_state = "grasped"
                 self.grasp_count += 1
                 self.q[5] = CAP_GRIP_OPENING
@@ -267,7 +269,8 @@ class SoundSortingSim:
         self._events.append({"time_ns": int(time_ns), "kind": kind, "data": data})
 
     def pop_events(self) -> list[dict]:
-        """Events since the last call: dicts with ``time_ns``, ``kind`` (grasp, release,
+        """Events since the last call: dicts with ``time_ns``, ``kind`` (jaws_closed: the jaws closed past
+        a resting cap, ``miss_mm`` from its centre, ``radius_mm`` the most that grasps; grasp, release,
         cap_landed, rattle_impact) and ``data`` (JSON-able)."""
         out, self._events = sorted(self._events, key=lambda e: e["time_ns"]), []
         return out

@@ -99,7 +99,9 @@ class Connector:
         elif self._reopen:
             self._reopen = grip <= PLUG_GRIP_OPENING + RELEASE_MARGIN
         elif not self.held and self.state in ("seated", "free") and grip_prev >= PLUG_GRIP_OPENING > grip:
-            if np.linalg.norm(tool - self.grip) < GRASP_RADIUS:        # closed around the plug
+            miss = float(np.linalg.norm(tool - self.grip))
+            events.append(("jaws_closed", {"miss_mm": round(1e3 * miss, 2), "radius_mm": round(1e3 * GRASP_RADIUS, 2)}))
+            if miss < GRASP_RADIUS:                                    # closed around the plug
                 self.held = True
                 self.grasps += 1
                 self.lost = None

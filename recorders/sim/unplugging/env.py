@@ -169,8 +169,9 @@ class UnpluggingSim:
         self._events.append({"time_ns": int(time_ns), "kind": kind, "data": data})
 
     def pop_events(self) -> list[dict]:
-        """Events since the last call: ``time_ns``, ``kind`` (grasp, release, gave_up, yank, jaws_open,
-        dropped, plug_landed) and ``data``."""
+        """Events since the last call: ``time_ns``, ``kind`` (jaws_closed: the jaws closed past the
+        plug's width while not holding it, ``miss_mm`` from the grip point, ``radius_mm`` the most that
+        grasps; grasp, release, gave_up, yank, jaws_open, dropped, plug_landed) and ``data``."""
         out, self._events = sorted(self._events, key=lambda e: e["time_ns"]), []
         return out
 

@@ -6,6 +6,8 @@ standard. The digests below were recorded when the sound-sorting world got its c
 sounds and range of screws, and both mic chains their high-pass (issue 15). They depend on floating point results of numpy and on
 OpenCV's drawing and JPEG encoder, so they hold for the library versions named in ``RECORDED_WITH``;
 with other versions the test is skipped (re-record the digests from a known-good commit then, never from the code under test).
+The ``jaws_closed`` events (where the jaws closed, for the rollout table's grasp-miss distances) came later
+and are left out of the digests (``ADDED_EVENTS``): adding an observation of the world must not move it.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from recorders.sim.sound_sorting import (
 from recorders.sim.sound_sorting.rig import ExpertSource, SoundSortingRig, rollout_plans
 
 RECORDED_WITH = {"numpy": "2.4", "cv2": "5.1"}
+ADDED_EVENTS = ("jaws_closed",)  # recorded since the digests were: left out of them
 
 GOLDEN = {
     "sim_has_screw": "7774b4799a8c5576fbaa572d2940780265ed399cdf0e42d102e9844c4c756efe",
@@ -87,7 +90,7 @@ def _sim_digest(has_screw: bool) -> str:
             d.array(obs["image"])
         if sim.k % 23 == 0:
             d.array(sim.render_at(int(obs["time_ns"]) - 7_000_000))
-        d.value(sim.pop_events())
+        d.value([e for e in sim.pop_events() if e["kind"] not in ADDED_EVENTS])
         d.value([sim.cap_state, sim.grasp_count, sim.n_impacts])
         d.array(sim.cap)
     d.value([sim.outcome(), sim.success(), sim.done(), sim.correct_bin, sim.k])
@@ -132,7 +135,7 @@ def _demonstrations_digest(root) -> str:
         d.array(robot.time_ns)
         d.array(robot.state())
         d.array(robot.action())
-        d.value([[e.time_ns, e.kind, e.data] for e in ep.events()])
+        d.value([[e.time_ns, e.kind, e.data] for e in ep.events() if e.kind not in ADDED_EVENTS])
     return d.hexdigest()
 
 
@@ -155,7 +158,7 @@ def _rollout_digest(root) -> str:
             d.value(hashlib.sha256(cam.frame_bytes(i)).hexdigest())
         d.array(ep.robot.state())
         d.array(ep.robot.action())
-        d.value([[e.kind, e.data] for e in ep.events() if e.kind not in ("episode_start", "episode_end", "episode_summary")])
+        d.value([[e.kind, e.data] for e in ep.events() if e.kind not in ("episode_start", "episode_end", "episode_summary", *ADDED_EVENTS)])
     return d.hexdigest()
 
 

@@ -185,6 +185,20 @@ def test_expert_succeeds_in_both_conditions(tmp_path):
     assert all(250 <= o["steps"] <= 600 for o in outcomes.values())
 
 
+def test_the_jaws_closing_on_the_cap_record_how_far_off_they_closed():
+    sim = ss.SoundSortingSim((3, 1), True)
+    obs = sim.reset()
+    expert = ss.ScriptedExpert(sim, np.random.default_rng([3, 1, 1]))
+    events = []
+    while sim.grasp_count == 0 and not expert.done:
+        obs = sim.step(expert(obs), render=False)
+        events += sim.pop_events()
+    kinds = [e["kind"] for e in events]
+    assert kinds[-2:] == ["jaws_closed", "grasp"], kinds
+    close = events[-2]["data"]
+    assert close["radius_mm"] == 1e3 * ss.GRASP_RADIUS and 0.0 <= close["miss_mm"] < close["radius_mm"]
+
+
 def test_always_right_policy_succeeds_only_without_screw(tmp_path):
     results, outcomes = _rollouts(tmp_path, lambda rig: ExpertSource(rig, decision="right"), scenes=1)
     assert (_rate(results, "has_screw"), _rate(results, "no_screw")) == (0.0, 1.0)

@@ -29,8 +29,15 @@ def _grasped(hold_n=20.0):
     c = Connector(hold_n, (0.22, 0.0))
     tool = c.grip.copy()
     events, _ = c.step(tool, tool, PLUG_GRIP_OPENING + 1, PLUG_GRIP_OPENING - 5, 0.02)
-    assert events == [("grasp", {"seated": True})] and c.held
+    assert events == [("jaws_closed", {"miss_mm": 0.0, "radius_mm": 8.0}), ("grasp", {"seated": True})] and c.held
     return c, tool
+
+
+def test_jaws_closing_beside_the_plug_miss_it_and_say_by_how_much():
+    c = Connector(20.0, (0.22, 0.0))
+    tool = c.grip + np.array([0.0, 0.012, 0.0])  # 12 mm to the side: beyond the 8 mm grasp radius
+    events, _ = c.step(tool, tool, PLUG_GRIP_OPENING + 1, PLUG_GRIP_OPENING - 5, 0.02)
+    assert events == [("jaws_closed", {"miss_mm": 12.0, "radius_mm": 8.0})] and not c.held
 
 
 def test_connector_releases_at_its_holding_force_and_yanks_past_the_travel():
