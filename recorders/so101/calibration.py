@@ -268,7 +268,7 @@ def calibrate(
     recorded.  Raises :class:`CalibrationError` if a joint moved less than
     ``min_span_steps`` or its range crosses the encoder's 4095/0 wrap.
     """
-    from .bus import BusError  # local: keeps this module importable without the SDK
+    from .bus_faults import BusError  # needs no SDK
 
     say = print_fn or (lambda _msg: None)
     joint_ids = dict(joint_ids or DEFAULT_JOINT_IDS)
