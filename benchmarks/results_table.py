@@ -259,6 +259,17 @@ def _sim_experts_section(results: list[dict]) -> str:
             rows.append(f"| `{r['name']}` | {r['task']} | {arm} | {conds} | {_rate(a['overall'])} | "
                         f"{_rate({'successes': follow['follows_audio'], 'episodes': follow['grasped'], 'ci95': follow['ci95']}) if follow else ''} | "
                         f"`{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    margins = [r for r in results if r.get("audio_margin")]
+    if margins:
+        rows += ["", "The listening expert's audio margin (its score per condition, p10 / p50 / p90, on the scenes named):", ""]
+    for r in margins:
+        m = r["audio_margin"]
+        spreads = "; ".join(f"{k[:-len('_p10_p50_p90')].replace('_', ' ')} {' / '.join(f'{v:.3g}' for v in m[k])}"
+                            for k in m if k.endswith("_p10_p50_p90"))
+        acc = f", threshold right on {m['right']}/{m['decisions']} {list(m['ci95'])}" if "right" in m else ""
+        seed, scenes = m.get("scene_seeds") or r["seeds"]["scenes"]
+        rows.append(f"- `{r['name']}` ({m['units']}; scenes ({seed}, 0-{len(scenes) - 1}) per condition): ROC AUC "
+                    f"{m['roc_auc']:.2f}{acc}; {spreads}")
     return "\n" + "\n".join(rows + [""])
 
 
