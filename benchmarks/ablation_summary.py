@@ -35,7 +35,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.act_figures import add_ceiling  # noqa: E402
-from benchmarks.reproduce_act_preset import machine, sim_version_tag, variant_tag  # noqa: E402
+from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.reproduce_act_preset import sim_version_tag, variant_tag  # noqa: E402
 from recorders.sim.sound_sorting import SIMULATOR_VERSION  # noqa: E402
 from miccheck_data.rollouts import wilson  # noqa: E402
 

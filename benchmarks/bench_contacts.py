@@ -37,7 +37,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from benchmarks.reproduce_act_preset import MICCHECK, machine, run  # noqa: E402
+from benchmarks.provenance import MICCHECK, machine, run  # noqa: E402
 from miccheck_data.annotate import is_auto_contact  # noqa: E402
 from miccheck_data.contact_scores import score_take  # noqa: E402
 from miccheck_data.contacts import DETECTOR_VERSION, ContactParams  # noqa: E402

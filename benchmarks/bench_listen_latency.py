@@ -36,7 +36,7 @@ for p in (ROOT, ROOT / "tests" / "recorders"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
+from benchmarks.provenance import machine  # noqa: E402
 from listen_helpers import SR, clip_with_onsets, locate, train_tiny_run, write_wav  # noqa: E402
 
 NS = 1_000_000_000

@@ -26,11 +26,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -39,10 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
-
-ARMS = {"listening": ("audio", False), "listening_swapped": ("audio", True), "informed": (None, False),
-        "not_listening": ("right", False)}
+from benchmarks.sim_experts import measure_arms, write_result  # noqa: E402
 
 
 def _record(root: Path, *, seed: int, scenes: int, decision, swap: bool):
@@ -86,49 +80,26 @@ def main(argv=None) -> int:
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
-    from miccheck_data.rollouts import success_table
     from recorders.sim.material_sorting import SIMULATOR_VERSION
     from recorders.sim.material_sorting.expert import TONALITY_THRESHOLD
 
     load_before = os.getloadavg()
     print(f"load average before: {load_before}", flush=True)
-    arms, margin = {}, None
     t_all = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
-        for name, (decision, swap) in ARMS.items():
-            t0 = time.perf_counter()
-            ds = _record(Path(tmp) / name, seed=args.seed, scenes=args.scenes, decision=decision, swap=swap)
-            table = success_table(ds)
-            arm = {"decision": decision, "swap_audio": swap, "wall_s": round(time.perf_counter() - t0, 1),
-                   "conditions": table["conditions"], "overall": table["overall"],
-                   "scene_pairs": {k: v for k, v in table["scene_pairs"].items() if k != "scenes"}}
-            if "swapped_audio" in table:
-                arm["swapped_audio"] = table["swapped_audio"]
-            if name == "listening":
-                margin = _margin(_scores(ds), TONALITY_THRESHOLD)
-            arms[name] = arm
-            rates = ", ".join(f"{c} {v['successes']}/{v['episodes']} {v['ci95']}" for c, v in table["conditions"].items())
-            follow = table.get("swapped_audio")
-            print(f"{name:<18s} {rates}" + (f"; follows the fed audio {follow['follows_audio']}/{follow['grasped']}"
-                                            f" {follow['ci95']}" if follow else "") + f" ({arm['wall_s']} s)", flush=True)
+    margin = {}
+
+    def keep(name, ds):
+        if name == "listening":
+            margin.update(_margin(_scores(ds), TONALITY_THRESHOLD))
+
+    arms = measure_arms(lambda root, decision, swap: _record(root, seed=args.seed, scenes=args.scenes,
+                                                             decision=decision, swap=swap), keep=keep)
     print(f"audio margin: {json.dumps(margin)}")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
-    result = {
-        "name": "material_sorting_sim_experts", "kind": "sim_experts", "task": "material-sorting",
-        "command": " ".join(["python", "benchmarks/bench_material_sorting_sim.py", *(argv if argv is not None else sys.argv[1:])]),
-        "seeds": {"scenes": [args.seed, list(range(args.scenes))], "threshold_chosen_on": [500, list(range(40))],
-                  "expert_variation": "rng([seed, scene, 1])"},
-        "simulator_version": SIMULATOR_VERSION, "commit": commit, "commit_dirty": dirty,
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-        "load_average_before": load_before, "load_average_after": os.getloadavg(),
-        "wall_s": round(time.perf_counter() - t_all, 1), "arms": arms, "audio_margin": margin,
-    }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / "material_sorting_sim_experts.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, name="material_sorting_sim_experts", task="material-sorting",
+                 script="benchmarks/bench_material_sorting_sim.py", argv=argv,
+                 seeds={"scenes": [args.seed, list(range(args.scenes))], "threshold_chosen_on": [500, list(range(40))],
+                        "expert_variation": "rng([seed, scene, 1])"},
+                 simulator_version=SIMULATOR_VERSION, load_before=load_before, started=t_all, arms=arms, margin=margin)
     return 0
 
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from datetime import datetime, timezone
@@ -34,19 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
+from benchmarks.provenance import MICCHECK, git_state, machine, run  # noqa: E402
 
-MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
 TASK = "pick-and-pour"
-
-
-def run(cmd: list[str], log: list[dict]) -> None:
-    shown = " ".join(["miccheck", *cmd[len(MICCHECK):]])
-    print(f"$ {shown}", flush=True)
-    t = time.perf_counter()
-    subprocess.run(cmd, check=True)
-    log.append({"command": shown, "seconds": round(time.perf_counter() - t, 1)})
-    print(f"  ({log[-1]['seconds']:.0f} s)", flush=True)
 
 
 def main(argv=None) -> int:
@@ -102,9 +91,7 @@ def main(argv=None) -> int:
                                  f"{args.scene_seeds} x {args.episodes} per condition", table))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
+    git = git_state()
     result = {
         "name": f"act_{TASK}_demos{args.demo_seed}_scenes{'-'.join(map(str, args.scene_seeds))}",
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
@@ -112,7 +99,7 @@ def main(argv=None) -> int:
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
         "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes, "steps": args.steps,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {TASK} (RecordingSession)",
-        "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        **git, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": machine(), "load_average_before": load_before, "load_average_after": os.getloadavg(),
         "seconds": round(elapsed, 1), "commands": log, "arms": tables, "rollouts": rollouts,
     }

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from datetime import datetime, timezone
@@ -36,18 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
+from benchmarks.provenance import MICCHECK, git_state, machine, run  # noqa: E402
 
-MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
-
-
-def run(cmd: list[str], log: list[dict]) -> None:
-    shown = " ".join(["miccheck", *cmd[len(MICCHECK):]])
-    print(f"$ {shown}", flush=True)
-    t = time.perf_counter()
-    subprocess.run(cmd, check=True)
-    log.append({"command": shown, "seconds": round(time.perf_counter() - t, 1)})
-    print(f"  ({log[-1]['seconds']:.0f} s)", flush=True)
 
 
 def main(argv=None) -> int:
@@ -109,9 +98,7 @@ def main(argv=None) -> int:
         print(format_table(table))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
+    git = git_state()
     result = {
         "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}",
         "kind": "sim_act", "task": task, "preset": task,
@@ -120,7 +107,7 @@ def main(argv=None) -> int:
         "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes, "steps": args.steps,
         "image_shift_px": args.image_shift if args.image_shift is not None else "preset",
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
-        "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        **git, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": machine(), "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
         "load_average_before": load_before, "load_average_after": os.getloadavg(),
         "seconds": round(elapsed, 1), "commands": log, "arms": tables,

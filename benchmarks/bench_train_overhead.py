@@ -47,7 +47,7 @@ from miccheck_data.openmp import set_openmp_wait_policy  # noqa: E402
 
 set_openmp_wait_policy(None)  # as `miccheck train act`: torch's threads own the cores
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
+from benchmarks.provenance import machine  # noqa: E402
 
 
 def act_model_only(dataset, tc, steps: int) -> float:

@@ -224,7 +224,7 @@ def main(argv=None) -> int:
         print(__doc__.split("exits 0)::", 1)[1].split("torchcodec needs", 1)[0].rstrip())
         return 0
     sys.path.insert(0, str(ROOT))
-    from benchmarks.reproduce_act_preset import machine
+    from benchmarks.provenance import machine
 
     load_before = os.getloadavg()
     print(f"LeRobot interpreter {lerobot_py}; load average {load_before}; {args.threads} threads", flush=True)

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.reproduce_act_preset import machine  # noqa: E402
+from benchmarks.provenance import machine  # noqa: E402
 from miccheck_models.metrics import wilson_interval  # noqa: E402
 
 

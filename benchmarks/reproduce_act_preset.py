@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -47,6 +46,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.act_figures import pool_conditions, pool_scene_pairs, pool_swapped  # noqa: E402
+from benchmarks.provenance import machine  # noqa: E402
 from recorders.sim.sound_sorting import SIMULATOR_VERSION  # noqa: E402
 
 MICCHECK = [sys.executable, "-m", "miccheck_data.cli"]
@@ -57,15 +57,6 @@ def run(cmd: list[str], log: list[dict]) -> None:
     print("$", " ".join(cmd[2:] if cmd[:2] == MICCHECK[:2] else cmd), flush=True)
     subprocess.run(cmd, check=True)
     log.append({"command": " ".join(["miccheck", *cmd[3:]]), "seconds": round(time.perf_counter() - t0, 1)})
-
-
-def machine() -> dict:
-    cpu = ""
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return {"cpus": os.cpu_count(), "cpu": cpu, "platform": platform.platform(), "python": platform.python_version()}
 
 
 def variant_tag(audio_window: float | None, audio_tokens: int | None) -> str:
