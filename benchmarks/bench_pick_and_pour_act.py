@@ -22,18 +22,16 @@ machine, load average, every command's time). ACT training takes 25+ min per arm
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.provenance import MICCHECK, git_state, machine, run  # noqa: E402
+from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
 
 TASK = "pick-and-pour"
 
@@ -91,22 +89,16 @@ def main(argv=None) -> int:
                                  f"{args.scene_seeds} x {args.episodes} per condition", table))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
-    git = git_state()
     result = {
         "name": f"act_{TASK}_demos{args.demo_seed}_scenes{'-'.join(map(str, args.scene_seeds))}",
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
-        "command": " ".join(["python", "benchmarks/bench_pick_and_pour_act.py", *(argv if argv is not None else sys.argv[1:])]),
+        **stamp("benchmarks/bench_pick_and_pour_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
         "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes, "steps": args.steps,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {TASK} (RecordingSession)",
-        **git, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(), "load_average_before": load_before, "load_average_after": os.getloadavg(),
         "seconds": round(elapsed, 1), "commands": log, "arms": tables, "rollouts": rollouts,
     }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / f"{result['name']}{'_' + args.only if args.only else ''}.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, f"{result['name']}{'_' + args.only if args.only else ''}.json", result)
     return 0
 
 

@@ -28,14 +28,13 @@ import json
 import os
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.provenance import MICCHECK, git_state, machine, run  # noqa: E402
+from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
 
 
 
@@ -98,24 +97,17 @@ def main(argv=None) -> int:
         print(format_table(table))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
-    git = git_state()
     result = {
         "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}",
-        "kind": "sim_act", "task": task, "preset": task,
-        "command": " ".join(["python", "benchmarks/bench_sim_act.py", *(argv if argv is not None else sys.argv[1:])]),
+        "kind": "sim_act", "task": task, "preset": task, **stamp("benchmarks/bench_sim_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
         "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes, "steps": args.steps,
         "image_shift_px": args.image_shift if args.image_shift is not None else "preset",
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
-        **git, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(), "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
-        "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
         "seconds": round(elapsed, 1), "commands": log, "arms": tables,
     }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / f"{result['name']}{'_' + args.only if args.only else ''}.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, f"{result['name']}{'_' + args.only if args.only else ''}.json", result)
     return 0
 
 

@@ -2,11 +2,13 @@
 the tree was dirty, and the machine. Result files carry these so each figure can be traced and re-run."""
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
 import sys
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,3 +42,20 @@ def machine() -> dict:
     except (OSError, StopIteration):
         pass
     return {"cpus": os.cpu_count(), "cpu": cpu, "platform": platform.platform(), "python": platform.python_version()}
+
+
+def stamp(script: str, argv, load_before) -> dict:
+    """The fields every result file opens with: the command as run (``python script ARGS``), commit and dirty
+    flag, date (UTC), machine, and the load average before (``load_before``) and now."""
+    return {"command": " ".join(["python", script, *(argv if argv is not None else sys.argv[1:])]), **git_state(),
+            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
+            "load_average_before": load_before, "load_average_after": os.getloadavg()}
+
+
+def write_result(results: Path, filename: str, result: dict) -> Path:
+    """``results/filename`` as indented JSON; prints and returns its path."""
+    results.mkdir(parents=True, exist_ok=True)
+    path = results / filename
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"results: {path}")
+    return path

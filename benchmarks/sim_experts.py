@@ -3,16 +3,12 @@ each controller recorded closed loop through the recording session into a tempor
 ``miccheck_data.rollouts.success_table``, and the result file around the arms and the audio margin."""
 from __future__ import annotations
 
-import json
-import os
-import sys
 import tempfile
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
 
-from benchmarks.provenance import git_state, machine
+from benchmarks.provenance import stamp, write_result as save
 
 #: controller -> (the expert's ``decision``: "audio", a fixed bin, or None for the informed one; swapped audio)
 ARMS = {"listening": ("audio", False), "listening_swapped": ("audio", True), "informed": (None, False),
@@ -51,16 +47,7 @@ def write_result(results: Path, *, name: str, task: str, script: str, argv, seed
                  load_before, started: float, arms: dict, margin: dict | None) -> Path:
     """``results/<name>.json`` (kind ``sim_experts``): command, seeds, simulator version, commit, date, machine,
     load average before and after, wall time since ``started`` (``time.perf_counter()``), arms, audio margin."""
-    result = {
-        "name": name, "kind": "sim_experts", "task": task,
-        "command": " ".join(["python", script, *(argv if argv is not None else sys.argv[1:])]),
-        "seeds": seeds, "simulator_version": simulator_version, **git_state(),
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-        "load_average_before": load_before, "load_average_after": os.getloadavg(),
-        "wall_s": round(time.perf_counter() - started, 1), "arms": arms, "audio_margin": margin,
-    }
-    results.mkdir(parents=True, exist_ok=True)
-    path = results / f"{name}.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
-    return path
+    result = {"name": name, "kind": "sim_experts", "task": task, **stamp(script, argv, load_before), "seeds": seeds,
+              "simulator_version": simulator_version, "wall_s": round(time.perf_counter() - started, 1),
+              "arms": arms, "audio_margin": margin}
+    return save(results, f"{name}.json", result)

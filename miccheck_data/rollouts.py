@@ -41,6 +41,7 @@ whose decisions come from the audio, about 0 for one that decides from something
 from __future__ import annotations
 
 import math
+import statistics
 
 from .dataset import Dataset
 from .reader import EpisodeReader
@@ -240,12 +241,9 @@ def grasp_closes(rows: list[dict]) -> dict:
         return {}
 
     def spread(values: list[float]) -> dict:
-        values = sorted(values)
         if not values:
             return {"median": None, "min": None, "max": None}
-        mid = len(values) // 2
-        median = values[mid] if len(values) % 2 else (values[mid - 1] + values[mid]) / 2
-        return {"median": round(median, 2), "min": round(values[0], 2), "max": round(values[-1], 2)}
+        return {"median": round(statistics.median(values), 2), "min": round(min(values), 2), "max": round(max(values), 2)}
 
     missed = [r for r in rows if r["failure"] == "grasp_missed"]
     near = [r["closest_close_mm"] for r in missed if r.get("closest_close_mm") is not None]
