@@ -1,7 +1,8 @@
 """``miccheck synth``: simulated datasets (the embedded defaults), registered by ``recorders.cli``.
 
     miccheck synth materials OUT [--seed S] [--takes-per-class N] [--seconds S]
-    miccheck synth TASK OUT [--episodes N] [--seed S] [--height H] [--width W]    (TASK: recorders.sim.tasks)
+    miccheck synth TASK OUT [--episodes N] [--seed S] [--height H] [--width W] [--paired-scenes]
+                                                                    (TASK: recorders.sim.tasks)
 
 Handlers import the simulators only when they run.
 """
@@ -23,8 +24,10 @@ def cmd_synth_task(args) -> int:
     from .tasks import task
 
     summary = task(args.what).rig().write_demonstrations(args.out, episodes=args.episodes, seed=args.seed,
-                                                         image_size=(args.height, args.width))
-    print(f"wrote {args.episodes} {args.what} demonstrations to {args.out}: {summary}")
+                                                         image_size=(args.height, args.width),
+                                                         **({"paired": True} if args.paired_scenes else {}))
+    pairs = " (each scene once per condition)" if args.paired_scenes else ""
+    print(f"wrote {args.episodes} {args.what} demonstrations{pairs} to {args.out}: {summary}")
     return 0
 
 
@@ -50,4 +53,7 @@ def add_synth_commands(sub) -> None:
         s.add_argument("--seed", type=int, default=0)
         s.add_argument("--height", type=positive(int), default=96)
         s.add_argument("--width", type=positive(int), default=128)
+        s.add_argument("--paired-scenes", action="store_true",
+                       help="demonstrate each scene once under every condition (episodes 2j, 2j+1 share scene j), so "
+                            "the look of a scene cannot tell a policy the condition; default: a new scene per episode")
         s.set_defaults(func=cmd_synth_task)

@@ -3,7 +3,7 @@ scripted expert as an action source.
 
 * :func:`condition_plans`: rollouts, scene i of each condition (seed ``(seed, i)``, the same scene under every
   condition), all of one condition first; :func:`alternating_plans`: demonstrations, episode i of condition
-  ``i mod len(conditions)``, scene ``(seed, i)``;
+  ``i mod len(conditions)``, scene ``(seed, i)`` (``paired``: scene ``(seed, i // len(conditions))``);
 * :func:`session_status`: ``status`` (False, True or a stream) as ``RecordingSession``'s keyword arguments;
 * :func:`write_demonstrations_with`: a task's demonstrations into a dataset folder (``miccheck synth TASK``);
 * :class:`ScriptedSource`: a task's scripted expert behind the action-source interface (the rig's microphone
@@ -33,10 +33,19 @@ def condition_plans(*, conditions, known, episodes_per_condition: int, seed: int
 
 
 def alternating_plans(*, conditions, episodes: int, seed: int, max_seconds: float, task: str | None,
-                      labels_base: dict, notes: str) -> list[EpisodePlan]:
-    """Episode i under condition ``conditions[i % len(conditions)]``, scene ``(seed, i)``."""
-    return [EpisodePlan(float(max_seconds), {**labels_base, "condition": conditions[i % len(conditions)],
-                                             "scene": str(i), "scene_seed": f"{seed}-{i}"}, task=task, notes=notes)
+                      labels_base: dict, notes: str, paired: bool = False) -> list[EpisodePlan]:
+    """Episode i under condition ``conditions[i % len(conditions)]``, scene ``(seed, i)``; with ``paired``,
+    scene ``(seed, i // len(conditions))``: each scene (placement and expert variation) demonstrated once
+    under every condition, so nothing a camera sees before the informative contact tells the conditions
+    apart and a policy cannot learn the condition's action from the look of a scene."""
+    n = len(conditions)
+
+    def scene(i: int) -> int:
+        return i // n if paired else i
+
+    return [EpisodePlan(float(max_seconds), {**labels_base, "condition": conditions[i % n],
+                                             "scene": str(scene(i)), "scene_seed": f"{seed}-{scene(i)}"},
+                        task=task, notes=notes)
             for i in range(int(episodes))]
 
 

@@ -126,13 +126,14 @@ def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, se
 
 def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_seconds: float = DEMO_SECONDS,
                           status=False, image_size: tuple[int, int] = (96, 128), decision: str | None = None,
-                          **rig_kwargs) -> list[EpisodeResult]:
+                          paired: bool = False, **rig_kwargs) -> list[EpisodeResult]:
     """Expert demonstrations through the session: episode i has the film when i is even (the paper's
     protocol: 20 demonstrations, 10 per condition), scene ``(seed, i)``. ``decision``: ``PadExpert``'s
-    (None: the expert knows the face)."""
+    (None: the expert knows the face). ``paired``: episodes 2j and 2j+1 share scene ``(seed, j)``
+    (``alternating_plans``)."""
     rig = MaterialSortingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
     plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
-                              task=TASK, labels_base=LABELS_BASE, notes=NOTES)
+                              task=TASK, labels_base=LABELS_BASE, notes=NOTES, paired=paired)
     with rig.session(dataset, PadExpertSource(rig, decision=decision), **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 

@@ -146,20 +146,22 @@ def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, se
     return _record(rig, dataset, action_source, plans, status)
 
 
-def demonstration_plans(*, episodes: int, seed: int, max_seconds: float = DEMO_SECONDS) -> list[EpisodePlan]:
-    """Episode i: a soft cap when i is even, a stiff one when odd (10 each of the paper's 20), scene ``(seed, i)``."""
+def demonstration_plans(*, episodes: int, seed: int, max_seconds: float = DEMO_SECONDS,
+                        paired: bool = False) -> list[EpisodePlan]:
+    """Episode i: a soft cap when i is even, a stiff one when odd (10 each of the paper's 20), scene ``(seed, i)``
+    (``paired``: ``(seed, i // 2)``, each scene once per condition)."""
     return alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
-                             task=TASK, labels_base=LABELS_BASE, notes=NOTES)
+                             task=TASK, labels_base=LABELS_BASE, notes=NOTES, paired=paired)
 
 
 def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_seconds: float = DEMO_SECONDS,
                           status=False, image_size: tuple[int, int] = (96, 128), closing: str = "listen",
-                          **rig_kwargs) -> list[EpisodeResult]:
+                          paired: bool = False, **rig_kwargs) -> list[EpisodeResult]:
     """The listening expert recorded through the session (``demonstration_plans``); each episode runs until the
     expert has tilted back (a failed one too: ``success`` says which)."""
     rig = PickAndPourRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
     return _record(rig, dataset, ExpertSource(rig, closing=closing),
-                   demonstration_plans(episodes=episodes, seed=seed, max_seconds=max_seconds), status)
+                   demonstration_plans(episodes=episodes, seed=seed, max_seconds=max_seconds, paired=paired), status)
 
 
 def write_demonstrations(dataset_root, *, episodes: int = 20, seed: int = 0, image_size: tuple[int, int] = (96, 128),

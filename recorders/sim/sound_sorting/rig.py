@@ -245,11 +245,13 @@ def run_sound_sorting(dataset, action_source, *, episodes_per_condition: int = 1
 
 
 def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_seconds: float = 30.0, status=False,
-                          image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
-    """Expert demonstrations through the session: episode i has a screw when i is even, scene ``(seed, i)``."""
+                          image_size: tuple[int, int] = (96, 128), paired: bool = False,
+                          **rig_kwargs) -> list[EpisodeResult]:
+    """Expert demonstrations through the session: episode i has a screw when i is even, scene ``(seed, i)``
+    (``paired``: ``(seed, i // 2)``, as ``write_demonstrations(paired=True)``)."""
     rig = SoundSortingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
     plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
-                              task="sound_sorting", labels_base=LABELS_BASE, notes=NOTES)
+                              task="sound_sorting", labels_base=LABELS_BASE, notes=NOTES, paired=paired)
     with rig.session(dataset, ExpertSource(rig), **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
 

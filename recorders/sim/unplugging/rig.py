@@ -124,10 +124,12 @@ def run_rollouts(dataset, action_source, *, episodes_per_condition: int = 10, se
 
 
 def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_seconds: float = DEMO_SECONDS, status=False,
-                          image_size: tuple[int, int] = (96, 128), **rig_kwargs) -> list[EpisodeResult]:
-    """The listening expert through the session: episode i tight when i is even, scene ``(seed, i)``."""
+                          image_size: tuple[int, int] = (96, 128), paired: bool = False,
+                          **rig_kwargs) -> list[EpisodeResult]:
+    """The listening expert through the session: episode i tight when i is even, scene ``(seed, i)``
+    (``paired``: ``(seed, i // 2)``, each scene once per condition)."""
     rig = UnpluggingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
     plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
-                              task=TASK, labels_base=LABELS_BASE, notes=NOTES)
+                              task=TASK, labels_base=LABELS_BASE, notes=NOTES, paired=paired)
     with rig.session(dataset, ExpertSource(rig), **session_status(status)) as s:
         return s.record(plans, reset_seconds=0)
