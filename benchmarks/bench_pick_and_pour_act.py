@@ -3,12 +3,13 @@ the same demonstrations, evaluated closed loop as recorded rollouts on unseen sc
 
     python benchmarks/bench_pick_and_pour_act.py [--work runs/pick-and-pour] [--demo-seed 0] [--demos 20]
         [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--steps N]
+        [--image-shift PX] [--paired-scenes] [--successes-only]
 
 Every step is the command a user runs (each printed with its time):
 
     miccheck synth pick-and-pour DATA --episodes 20 --seed DEMO_SEED        (10 soft, 10 stiff caps; the
                                                                             listening expert: some fail)
-    miccheck train act --dataset DATA --out RUN --preset pick-and-pour [--no-audio]
+    miccheck train act --dataset DATA --out RUN --preset pick-and-pour [--no-audio] [--image-shift PX]
     miccheck eval act RUN --sim pick-and-pour --episodes N --seed S [--swap-audio]   (per scene set S)
 
 The default, 2 scene sets x 8 scenes x 2 caps = 32 rollouts per arm, meets the issue's "30 episodes per
@@ -32,6 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
+from benchmarks.sim_demos import add_variant_arguments, demo_suffix, synth_flags, train_flags, variant_fields, variant_suffix  # noqa: E402
 
 TASK = "pick-and-pour"
 
@@ -45,7 +47,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=8, help="evaluation scenes per condition and scene set")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
-    ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
+    add_variant_arguments(ap)
     ap.add_argument("--max-seconds", type=float, help="rollout length limit (default: the rig's)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -57,20 +59,21 @@ def main(argv=None) -> int:
     print(f"load average before: {load_before}", flush=True)
     t0 = time.perf_counter()
     log: list[dict] = []
-    data = args.work / f"demos{args.demo_seed}_n{args.demos}"
+    data = args.work / f"demos{args.demo_seed}_n{args.demos}{demo_suffix(args)}"
     if not (data / "manifest.json").exists():
-        run([*MICCHECK, "synth", TASK, str(data), "--episodes", str(args.demos), "--seed", str(args.demo_seed)], log)
+        run([*MICCHECK, "synth", TASK, str(data), "--episodes", str(args.demos), "--seed", str(args.demo_seed),
+             *synth_flags(args)], log)
     demos = Dataset.open(data).entries
-    steps = [] if args.steps is None else ["--steps", str(args.steps)]
+    variant = variant_suffix(args)
     arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
     tables, rollouts = {}, {}
     for arm, (key, flag) in arms.items():
         if args.only and args.only != key:
             continue
-        run_dir = args.work / (f"act_{key}_demos{args.demo_seed}" + (f"_steps{args.steps}" if args.steps else ""))
+        run_dir = args.work / f"act_{key}_demos{args.demo_seed}{variant}"
         if not (run_dir / "train_result.json").exists():
             run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", TASK,
-                 *flag, *steps], log)
+                 *flag, *train_flags(args)], log)
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             folders = []
             for s in args.scene_seeds:
@@ -90,11 +93,11 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
     result = {
-        "name": f"act_{TASK}_demos{args.demo_seed}_scenes{'-'.join(map(str, args.scene_seeds))}",
+        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}",
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
         **stamp("benchmarks/bench_pick_and_pour_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
-        "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes, "steps": args.steps,
+        **variant_fields(args), "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {TASK} (RecordingSession)",
         "seconds": round(elapsed, 1), "commands": log, "arms": tables, "rollouts": rollouts,
     }

@@ -3,11 +3,12 @@ demonstrations, evaluated closed loop as recorded rollouts on unseen scenes, wit
 
     python benchmarks/bench_sim_act.py --task material-sorting|unplugging|sound-sorting|pick-and-pour
         [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 4000] [--episodes 15]
-        [--only audio|vision] [--no-swap-control] [--steps N] [--image-shift PX] [--paired-scenes]
+        [--only audio|vision] [--no-swap-control] [--steps N] [--image-shift PX] [--paired-scenes] [--successes-only]
 
 Every step is the command a user runs (each printed with its time):
 
-    miccheck synth TASK DATA --episodes 20 --seed DEMO_SEED [--paired-scenes]   (the paper's protocol: 10 per condition)
+    miccheck synth TASK DATA --episodes 20 --seed DEMO_SEED [--paired-scenes] [--successes-only]
+                                                         (the paper's protocol: 10 per condition)
     miccheck train act --dataset DATA --out RUN --preset TASK [--no-audio] [--image-shift PX]
     miccheck eval act RUN --sim TASK --episodes N --seed S [--swap-audio]
 
@@ -35,6 +36,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
+from benchmarks.sim_demos import add_variant_arguments, demo_suffix, synth_flags, train_flags, variant_fields, variant_suffix  # noqa: E402
 
 
 
@@ -50,10 +52,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=15, help="evaluation scenes per condition")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
-    ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
-    ap.add_argument("--image-shift", type=int, help="random image shift in pixels (default: the preset's)")
-    ap.add_argument("--paired-scenes", action="store_true",
-                    help="demonstrations of 10 scenes, each under both conditions (miccheck synth --paired-scenes)")
+    add_variant_arguments(ap)
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
@@ -66,15 +65,12 @@ def main(argv=None) -> int:
     print(f"load average before: {load_before}", flush=True)
     t0 = time.perf_counter()
     log: list[dict] = []
-    paired = "_paired" if args.paired_scenes else ""
-    data = work / f"demos{args.demo_seed}_n{args.demos}{paired}"
+    data = work / f"demos{args.demo_seed}_n{args.demos}{demo_suffix(args)}"
     if not (data / "manifest.json").exists():
         run([*MICCHECK, "synth", task, str(data), "--episodes", str(args.demos), "--seed", str(args.demo_seed),
-             *(["--paired-scenes"] if paired else [])], log)
+             *synth_flags(args)], log)
     demos = Dataset.open(data).entries
-    steps = [] if args.steps is None else ["--steps", str(args.steps)]
-    shift = [] if args.image_shift is None else ["--image-shift", str(args.image_shift)]
-    variant = paired + (f"_steps{args.steps}" if args.steps else "") + ("" if args.image_shift is None else f"_shift{args.image_shift}")
+    variant = variant_suffix(args)
     arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
     tables = {}
     for arm, (key, flag) in arms.items():
@@ -84,7 +80,7 @@ def main(argv=None) -> int:
         if not (run_dir / "train_result.json").exists():
             resume = ["--resume"] if (run_dir / "checkpoint.pt").exists() else []
             run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", task,
-                 *flag, *steps, *shift, *resume], log)
+                 *flag, *train_flags(args), *resume], log)
         train = json.loads((run_dir / "train_result.json").read_text())
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             out = run_dir / (f"eval_{task}_seed{args.scene_seed}" + ("_swapped_audio" if swap else ""))
@@ -105,8 +101,7 @@ def main(argv=None) -> int:
         "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}",
         "kind": "sim_act", "task": task, "preset": task, **stamp("benchmarks/bench_sim_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
-        "paired_scenes": bool(paired), "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes, "steps": args.steps,
-        "image_shift_px": args.image_shift if args.image_shift is not None else "preset",
+        **variant_fields(args), "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
         "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
         "seconds": round(elapsed, 1), "commands": log, "arms": tables,

@@ -280,7 +280,8 @@ def _sim_act_section(results: list[dict]) -> str:
         return ""
     rows = ["## ACT closed loop (simulated material sorting, unplugging)", "",
             "`python benchmarks/bench_sim_act.py --task TASK`: 20 demonstrations (10 per condition), both arms trained "
-            "on them with the task's preset, recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
+            "on them with the task's preset (paired-scene demos: 10 scenes, each under both conditions, "
+            "`miccheck synth --paired-scenes`), recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
             "never used to choose the preset; k/n with 95% Wilson intervals. Failures are counted apart. Swapped "
             "audio: for a task with bins, grasped rollouts whose bin follows the fed audio; without bins, the "
             "success rate under the other condition's audio.", "",
@@ -303,7 +304,8 @@ def _sim_act_section(results: list[dict]) -> str:
             pairs = (f"{sp['pairs']}: both {sp['all']}, neither {sp['none']}"
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
             shift = r.get("image_shift_px")
-            shown = arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
+            shown = (arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
+                     + (", paired-scene demos" if r.get("paired_scenes") else ""))
             rows.append(f"| `{r['name']}` | {r['task']} | {shown} | {r['demos']} ({r['demo_successes']}) | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {conds} | {_rate(o)} | {fails} | {pairs} | "
                         f"{t.get('train_seconds') or ''} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "

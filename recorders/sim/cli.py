@@ -1,7 +1,7 @@
 """``miccheck synth``: simulated datasets (the embedded defaults), registered by ``recorders.cli``.
 
     miccheck synth materials OUT [--seed S] [--takes-per-class N] [--seconds S]
-    miccheck synth TASK OUT [--episodes N] [--seed S] [--height H] [--width W] [--paired-scenes]
+    miccheck synth TASK OUT [--episodes N] [--seed S] [--height H] [--width W] [--paired-scenes] [--successes-only]
                                                                     (TASK: recorders.sim.tasks)
 
 Handlers import the simulators only when they run.
@@ -23,11 +23,21 @@ def cmd_synth_materials(args) -> int:
 def cmd_synth_task(args) -> int:
     from .tasks import task
 
-    summary = task(args.what).rig().write_demonstrations(args.out, episodes=args.episodes, seed=args.seed,
-                                                         image_size=(args.height, args.width),
-                                                         **({"paired": True} if args.paired_scenes else {}))
+    rig = task(args.what).rig()
+    write = rig.write_demonstrations
+    paired = {"paired": True} if args.paired_scenes else {}
+    if args.successes_only:
+        from .successful_demos import write_successful_demonstrations
+
+        summary = write_successful_demonstrations(write, args.out, episodes=args.episodes, seed=args.seed,
+                                                  image_size=(args.height, args.width),
+                                                  conditions=len(rig.CONDITIONS), **paired)
+        kept = f" (successful ones: kept {args.episodes} of {summary['recorded']} recorded)"
+    else:
+        summary = write(args.out, episodes=args.episodes, seed=args.seed, image_size=(args.height, args.width), **paired)
+        kept = ""
     pairs = " (each scene once per condition)" if args.paired_scenes else ""
-    print(f"wrote {args.episodes} {args.what} demonstrations{pairs} to {args.out}: {summary}")
+    print(f"wrote {args.episodes} {args.what} demonstrations{pairs}{kept} to {args.out}: {summary}")
     return 0
 
 
@@ -56,4 +66,8 @@ def add_synth_commands(sub) -> None:
         s.add_argument("--paired-scenes", action="store_true",
                        help="demonstrate each scene once under every condition (episodes 2j, 2j+1 share scene j), so "
                             "the look of a scene cannot tell a policy the condition; default: a new scene per episode")
+        s.add_argument("--successes-only", action="store_true",
+                       help="keep only demonstrations that succeeded (the paper's protocol): records up to 3x as "
+                            "many scenes and keeps the first that succeed, half per condition (whole pairs with "
+                            "--paired-scenes); OUT must not hold a dataset yet")
         s.set_defaults(func=cmd_synth_task)

@@ -1,0 +1,44 @@
+"""The demonstrations and training variants the simulated-task ACT benchmarks share (``bench_sim_act.py``,
+``bench_pick_and_pour_act.py``): which demonstrations (``miccheck synth TASK``'s ``--paired-scenes`` and
+``--successes-only``) and which training variant (``--steps``, ``--image-shift``), each named in the folders and
+the results file so that no two variants share a run."""
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_variant_arguments", "demo_suffix", "synth_flags", "train_flags", "variant_suffix", "variant_fields"]
+
+
+def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--paired-scenes", action="store_true",
+                    help="demonstrations of 10 scenes, each under both conditions (miccheck synth --paired-scenes)")
+    ap.add_argument("--successes-only", action="store_true",
+                    help="only demonstrations that succeeded (miccheck synth --successes-only)")
+    ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
+    ap.add_argument("--image-shift", type=int, help="random image shift in pixels (default: the preset's)")
+
+
+def demo_suffix(args) -> str:
+    """``_paired``, ``_ok`` (successes only) or both: the demonstrations folder's variant."""
+    return ("_paired" if args.paired_scenes else "") + ("_ok" if args.successes_only else "")
+
+
+def synth_flags(args) -> list[str]:
+    return ["--paired-scenes"] * bool(args.paired_scenes) + ["--successes-only"] * bool(args.successes_only)
+
+
+def train_flags(args) -> list[str]:
+    return ([] if args.steps is None else ["--steps", str(args.steps)]) + \
+        ([] if args.image_shift is None else ["--image-shift", str(args.image_shift)])
+
+
+def variant_suffix(args) -> str:
+    """The run folder's and the results file's variant: demonstrations, steps, image shift."""
+    return demo_suffix(args) + (f"_steps{args.steps}" if args.steps else "") + \
+        ("" if args.image_shift is None else f"_shift{args.image_shift}")
+
+
+def variant_fields(args) -> dict:
+    """What the results file records of the variant."""
+    return {"paired_scenes": bool(args.paired_scenes), "successes_only": bool(args.successes_only),
+            "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset"}

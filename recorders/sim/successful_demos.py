@@ -1,0 +1,100 @@
+"""Demonstrations that all succeeded (``miccheck synth TASK --successes-only``): the paper's protocol is 20
+*successful* demonstrations, 10 per condition; a scripted expert, like a person, fails some scenes (a crushed or
+slipped cap), and an operator discards those and records another scene.
+
+:func:`write_successful_demonstrations` records ``attempts`` times as many scenes as asked into a staging dataset
+inside the output folder, keeps, in scene order, the first ``episodes / conditions`` scenes of each condition whose
+demonstration succeeded (with paired scenes: the first scenes that succeeded under *every* condition, so the pairs
+stay whole), moves their files into the output dataset under their own episode ids, and deletes the rest. Nothing
+outside the output folder is touched; a folder that already holds a dataset is refused (its episodes were not
+chosen this way).
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+__all__ = ["STAGING", "write_successful_demonstrations"]
+
+STAGING = ".staging-demos"  # the staging dataset's folder inside the output folder, gone when done
+
+
+def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool) -> list[dict]:
+    """The staged entries kept: by scene (in order), the successful ones, ``per_condition`` of each condition."""
+    scenes: dict[str, list[dict]] = {}
+    for e in episodes:
+        scenes.setdefault(str((e.get("labels") or {}).get("scene")), []).append(e)
+    conditions = sorted({str((e.get("labels") or {}).get("condition")) for e in episodes})
+    kept, count = [], {c: 0 for c in conditions}
+    for group in scenes.values():
+        ok = [e for e in group if e.get("success")]
+        if paired:
+            if len(ok) == len(conditions) and min(count.values()) < per_condition:
+                kept += ok
+                for e in ok:
+                    count[str(e["labels"]["condition"])] += 1
+            continue
+        for e in ok:
+            c = str(e["labels"]["condition"])
+            if count[c] < per_condition:
+                kept.append(e)
+                count[c] += 1
+    return kept
+
+
+def write_successful_demonstrations(write_demonstrations, dataset_root: str | Path, *, episodes: int = 20,
+                                    seed: int = 0, paired: bool = False, attempts: int = 3, conditions: int = 2,
+                                    **kwargs) -> dict:
+    """``episodes`` successful demonstrations of a task (its rig's ``write_demonstrations``, which alternates
+    ``conditions`` conditions) in a new dataset.
+
+    Returns the summary ``write_demonstrations`` gives for the kept episodes, plus ``recorded`` (how many were
+    recorded to find them) and ``discarded`` (episode_id, scene, condition, outcome of each one left out).
+    ``DatasetError`` when ``attempts * episodes`` recorded scenes do not hold enough successes, or when the folder
+    already holds a dataset.
+    """
+    from miccheck_data import Dataset
+    from miccheck_data.errors import DatasetError
+
+    root = Path(dataset_root)
+    if Dataset.is_dataset(root):
+        raise DatasetError(root, "manifest.json", "a dataset already exists here; successful demonstrations "
+                                                  "go into a new folder")
+    n_cond = int(conditions)
+    if episodes % n_cond:
+        raise DatasetError(root, "episodes", f"{episodes} is not a whole number per condition ({n_cond} conditions)")
+    staging = root / STAGING
+    if staging.exists():
+        shutil.rmtree(staging)  # a staging folder left by an interrupted run: only ever what this function wrote
+    try:
+        extra = {"paired": True} if paired else {}
+        write_demonstrations(staging, episodes=episodes * attempts, seed=seed, **extra, **kwargs)
+        staged = Dataset.open(staging)
+        kept = _kept_scenes(staged.entries, episodes // n_cond, paired)
+        if len(kept) < episodes:
+            ok = sum(bool(e.get("success")) for e in staged.entries)
+            raise DatasetError(root, "episodes", f"{ok} of {len(staged.entries)} recorded demonstrations succeeded"
+                             f"{' (whole pairs counted)' if paired else ''}, {len(kept)} usable, {episodes} asked "
+                             f"for: more attempts needed")
+        ds = Dataset.create(root, name=staged.name)
+        moved = []
+        for e in sorted(kept, key=lambda e: e["episode_id"]):
+            src = staged.episode_path(e)
+            dst = root / src.parent.name / src.name
+            shutil.move(str(src), str(dst))
+            moved.append(dst)
+        ds.add_episodes(moved)
+        ids = {e["episode_id"] for e in kept}
+        discarded = [{"episode_id": e["episode_id"], "scene": (e.get("labels") or {}).get("scene"),
+                      "condition": (e.get("labels") or {}).get("condition"),
+                      "outcome": (e.get("labels") or {}).get("outcome"), "success": bool(e.get("success"))}
+                     for e in staged.entries if e["episode_id"] not in ids]
+        recorded = len(staged.entries)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    ds = Dataset.open(root)
+    eps = [{"episode_id": e["episode_id"], "condition": (e.get("labels") or {}).get("condition"),
+            "scene": (e.get("labels") or {}).get("scene"), "success": bool(e.get("success")),
+            "outcome": (e.get("labels") or {}).get("outcome"), "duration_s": round(float(e.get("duration_s", 0)), 3)}
+           for e in ds.entries]
+    return {"root": str(root), "episodes": eps, "success_rate": 1.0, "recorded": recorded, "discarded": discarded}
