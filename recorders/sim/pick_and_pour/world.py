@@ -25,8 +25,12 @@ LABELS_BASE = {"task": "pick_and_pour", "object": "cap_with_screw", "interaction
 
 TARGET = "left"                      # the container the screw must end in (a ``BIN_CENTRES`` key)
 CAP_DIAMETER_MM = (30.5, 37.5)       # outer diameter across the jaws; the camera draws 2 * CAP_RADIUS = 34 mm
-CAP_START_X = (0.170, 0.205)         # where reset() places the cap's centre (m)
-CAP_START_Y = (-0.025, 0.025)
+# Where reset() places the cap's centre (m): a marked spot, as an operator lays the cap down for 20
+# demonstrations, +-7.5 mm x +-10 mm (within the 14 mm grasp radius of its middle). Until 2026-12-18 it was
+# 35 x 50 mm: with 20 demonstrations ACT then closed where the training caps had been (median 16-22 mm off
+# on new scenes), so the ablation measured localisation, not what the sound of the grip is worth.
+CAP_START_X = (0.180, 0.195)
+CAP_START_Y = (-0.010, 0.010)
 
 #: Per condition: stiffness of cap + foam pad across the jaws (N/mm), the squeeze (mm) at which the cap
 #: buckles and pops out, and the force (N) at which it squirts out of the jaws.

@@ -27,8 +27,11 @@ from ..sound_sorting.world import (  # noqa: F401  (re-exported: the unplugging 
 
 # ------------------------------------------------------------------ the socket block (a box on the table)
 SOCKET_SIZE = (0.040, 0.060, 0.045)   # (x depth, y width, z height), m
-SOCKET_X = (0.215, 0.235)             # x of the block's front face (the socket), drawn per scene
-SOCKET_Y = (-0.025, 0.025)            # y of the socket's centre, drawn per scene
+# The block's front face (the socket) x and the socket's centre y, drawn per scene: the block clamped at a
+# marked spot, +-3 mm x +-6 mm (inside the 8 mm grasp radius of its middle; until 2026-12-18 20 x 50 mm,
+# which made a 20-demonstration policy's grasp, not its listening, the thing measured).
+SOCKET_X = (0.222, 0.228)
+SOCKET_Y = (-0.006, 0.006)
 
 # ------------------------------------------------------------------ the plug
 PLUG_SIZE = (0.028, 0.016, 0.012)     # (length along x, width across the jaws, height), m
