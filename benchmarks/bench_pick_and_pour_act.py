@@ -33,7 +33,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
-from benchmarks.sim_demos import add_variant_arguments, demo_suffix, synth_flags, train_flags, variant_fields, variant_suffix  # noqa: E402
+from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, placement_mm, synth_flags, train_flags,  # noqa: E402
+                                  variant_fields, variant_suffix)
 
 TASK = "pick-and-pour"
 
@@ -97,7 +98,8 @@ def main(argv=None) -> int:
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
         **stamp("benchmarks/bench_pick_and_pour_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
-        **variant_fields(args), "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes,
+        **variant_fields(args), "placement_mm": placement_mm(TASK),
+        "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {TASK} (RecordingSession)",
         "seconds": round(elapsed, 1), "commands": log, "arms": tables, "rollouts": rollouts,
     }

@@ -36,7 +36,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
-from benchmarks.sim_demos import add_variant_arguments, demo_suffix, synth_flags, train_flags, variant_fields, variant_suffix  # noqa: E402
+from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, placement_mm, synth_flags, train_flags,  # noqa: E402
+                                  variant_fields, variant_suffix)
 
 
 
@@ -101,7 +102,8 @@ def main(argv=None) -> int:
         "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}",
         "kind": "sim_act", "task": task, "preset": task, **stamp("benchmarks/bench_sim_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
-        **variant_fields(args), "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes,
+        **variant_fields(args), "placement_mm": placement_mm(task),
+        "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
         "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),
         "seconds": round(elapsed, 1), "commands": log, "arms": tables,

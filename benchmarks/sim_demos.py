@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_variant_arguments", "demo_suffix", "synth_flags", "train_flags", "variant_suffix", "variant_fields"]
+__all__ = ["add_variant_arguments", "demo_suffix", "placement_mm", "synth_flags", "train_flags", "variant_suffix",
+           "variant_fields"]
 
 
 def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
@@ -42,3 +43,16 @@ def variant_fields(args) -> dict:
     """What the results file records of the variant."""
     return {"paired_scenes": bool(args.paired_scenes), "successes_only": bool(args.successes_only),
             "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset"}
+
+
+def placement_mm(task: str) -> dict:
+    """Where the task's world places its object (the ranges reset() draws from, mm), for the results file:
+    the pick-and-pour and unplugging ranges changed on 2026-12-18 and a result says which it ran on."""
+    import importlib
+
+    world = importlib.import_module(f"recorders.sim.{task.replace('-', '_')}.world")
+    names = [n for n in ("CAP_START_X", "CAP_START_Y", "SOCKET_X", "SOCKET_Y") if hasattr(world, n)]
+    if not names:  # material sorting: sound sorting's table, the pad where the cap was
+        world = importlib.import_module("recorders.sim.sound_sorting.world")
+        names = ["CAP_START_X", "CAP_START_Y"]
+    return {n.lower(): [round(1e3 * v, 1) for v in getattr(world, n)] for n in names}
