@@ -273,6 +273,22 @@ def _sim_experts_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _placement(r: dict) -> str:
+    """Where a simulated task placed its object (``placement_mm``, x and y ranges), or ``wide`` for a result
+    from before the field: every task then drew over its original range (pick-and-pour 35 x 50 mm,
+    unplugging 20 x 50, sound and material sorting 45 x 60, as still now)."""
+    p = r.get("placement_mm")
+    if not p:
+        return "wide (not recorded)"
+    return ", ".join(f"{k.rsplit('_', 1)[1]} {v[0]:g} to {v[1]:g}" for k, v in p.items())
+
+
+def _demos(r: dict) -> str:
+    """Demonstrations: how many (how many succeeded), paired scenes, only successful ones."""
+    flags = [f for f, on in (("paired scenes", r.get("paired_scenes")), ("successes only", r.get("successes_only"))) if on]
+    return f"{r['demos']} ({r['demo_successes']})" + (f", {', '.join(flags)}" if flags else "")
+
+
 def _sim_act_section(results: list[dict]) -> str:
     """ACT on the simulated tasks (``bench_sim_act.py``): vision+audio, vision-only and the swapped-audio control."""
     results = [r for r in results if r.get("kind") == "sim_act"]
@@ -280,13 +296,14 @@ def _sim_act_section(results: list[dict]) -> str:
         return ""
     rows = ["## ACT closed loop (simulated material sorting, unplugging)", "",
             "`python benchmarks/bench_sim_act.py --task TASK`: 20 demonstrations (10 per condition), both arms trained "
-            "on them with the task's preset (paired-scene demos: 10 scenes, each under both conditions, "
-            "`miccheck synth --paired-scenes`), recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
+            "on them with the task's preset (paired scenes: 10 scenes, each under both conditions, "
+            "`miccheck synth --paired-scenes`; successes only: `--successes-only`), recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
             "never used to choose the preset; k/n with 95% Wilson intervals. Failures are counted apart. Swapped "
             "audio: for a task with bins, grasped rollouts whose bin follows the fed audio; without bins, the "
             "success rate under the other condition's audio.", "",
-            "| result | task | arm | demos (ok) | scene seed | per condition | overall | failures | scene pairs | "
-            "train s | command | commit | date | load avg |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "| result | task | arm | demos (ok) | object placed (mm) | scene seed | per condition | overall | failures | "
+            "scene pairs | train s | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     skip = {"episodes", "successes", "success_rate", "ci95", "unjudged"}
     for r in results:
         for arm, t in r["arms"].items():
@@ -304,9 +321,8 @@ def _sim_act_section(results: list[dict]) -> str:
             pairs = (f"{sp['pairs']}: both {sp['all']}, neither {sp['none']}"
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
             shift = r.get("image_shift_px")
-            shown = (arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
-                     + (", paired-scene demos" if r.get("paired_scenes") else ""))
-            rows.append(f"| `{r['name']}` | {r['task']} | {shown} | {r['demos']} ({r['demo_successes']}) | "
+            shown = arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
+            rows.append(f"| `{r['name']}` | {r['task']} | {shown} | {_demos(r)} | {_placement(r)} | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {conds} | {_rate(o)} | {fails} | {pairs} | "
                         f"{t.get('train_seconds') or ''} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
                         f"{r['load_average_before'][0]:.1f} |")
@@ -382,8 +398,9 @@ def _pour_act_section(results: list[dict]) -> str:
             "Recorded rollouts (`miccheck eval act --sim pick-and-pour`), pooled over the scene sets; 95% Wilson "
             "intervals. Closing: median jaw setpoint past the cap's diameter (mm); slips per phase lift / carry / "
             "tilt (drops among them).", "",
-            "| result | arm | demos (ok) | scene seeds | soft | stiff | overall | closing mm soft / stiff | slips (drops) | "
-            "crushes | command | commit | date | load avg |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "| result | arm | demos (ok) | cap placed (mm) | scene seeds | soft | stiff | overall | closing mm soft / stiff | "
+            "slips (drops) | crushes | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for arm, t in r["arms"].items():
             def cell(c):
@@ -393,7 +410,7 @@ def _pour_act_section(results: list[dict]) -> str:
                 return f"{t['conditions'][c]['max_closing_mm'].get('median', float('nan')):.2f}"
             o = t["overall"]
             slips = " / ".join(f"{o['slips'][p]['slips']} ({o['slips'][p]['drops']})" for p in ("lift", "carry", "tilt"))
-            rows.append(f"| `{r['name']}` | {arm} | {r['demos']} ({r['demo_successes']}) | "
+            rows.append(f"| `{r['name']}` | {arm} | {_demos(r)} | {_placement(r)} | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {cell(t['conditions']['soft'])} | "
                         f"{cell(t['conditions']['stiff'])} | {cell(o)} | {closing('soft')} / {closing('stiff')} | {slips} | "
                         f"{sum(o['crushes'].values())} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
