@@ -20,11 +20,14 @@ STAGING = ".staging-demos"  # the staging dataset's folder inside the output fol
 
 
 def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool) -> list[dict]:
-    """The staged entries kept: by scene (in order), the successful ones, ``per_condition`` of each condition."""
-    scenes: dict[str, list[dict]] = {}
-    for e in episodes:
-        scenes.setdefault(str((e.get("labels") or {}).get("scene")), []).append(e)
+    """The staged entries kept: by scene (in order), the successful ones, ``per_condition`` of each condition.
+    An episode without a ``scene`` label (sound sorting's direct writer) has the scene of its place in the
+    recording order: i, or i // conditions when paired."""
     conditions = sorted({str((e.get("labels") or {}).get("condition")) for e in episodes})
+    scenes: dict[str, list[dict]] = {}
+    for i, e in enumerate(sorted(episodes, key=lambda e: e["episode_id"])):
+        scene = (e.get("labels") or {}).get("scene")
+        scenes.setdefault(str(scene if scene is not None else (i // len(conditions) if paired else i)), []).append(e)
     kept, count = [], {c: 0 for c in conditions}
     for group in scenes.values():
         ok = [e for e in group if e.get("success")]

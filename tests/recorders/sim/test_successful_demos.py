@@ -42,6 +42,12 @@ def test_kept_scenes_keep_whole_pairs_and_balance_conditions():
         "ep_000001", "ep_000002", "ep_000003", "ep_000004"]
 
 
+def test_episodes_without_a_scene_label_pair_by_recording_order():
+    staged = [{"episode_id": f"ep_{i:06d}", "labels": {"condition": "ab"[i % 2]}, "success": i != 1} for i in range(6)]
+    assert [e["episode_id"] for e in _kept_scenes(staged, 2, paired=True)] == [
+        "ep_000002", "ep_000003", "ep_000004", "ep_000005"]
+
+
 def test_pick_and_pour_successes_only_keeps_whole_successful_pairs(tmp_path):
     from recorders.sim.pick_and_pour.rig import write_demonstrations
 
