@@ -445,10 +445,12 @@ class ACT(nn.Module):
             self.__dict__.pop("_eval_plan", None)  # the eval path's folded weights (fast_eval.plan_for)
         return super().train(mode)
 
-    def compute_loss(self, batch: dict[str, Tensor], forward=None) -> tuple[Tensor, dict[str, float]]:
+    def compute_loss(self, batch: dict[str, Tensor], forward=None) -> tuple[Tensor, dict[str, Tensor]]:
         """L1 over the action chunk, averaged over non-padded entries, plus kl_weight * KL(q(z) || N(0, I))
         (KL summed over latent dims, averaged over the batch). ``forward``: a wrapper of this model to call
-        instead (DistributedDataParallel, whose gradient hooks run on its own forward)."""
+        instead (DistributedDataParallel, whose gradient hooks run on its own forward). The parts ``l1`` and
+        ``kl`` are detached 0-d tensors on the loss's device: reading them (``float()``) waits for the
+        device, so the trainer sums them there and reads them once per log interval."""
         actions_hat, latent = (forward or self)(batch)
         target = batch["action"]
         is_pad = batch.get("action_is_pad")
@@ -462,7 +464,7 @@ class ACT(nn.Module):
             mu, logvar = latent
             kl = (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp())).sum(-1).mean()
         loss = l1 + self.config.kl_weight * kl
-        return loss, {"l1": l1.item(), "kl": kl.item()}
+        return loss, {"l1": l1.detach(), "kl": kl.detach()}
 
 
 # ---------------------------------------------------------------------------------------------------

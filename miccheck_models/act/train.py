@@ -226,7 +226,8 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
                        unit="step", disable=not progress or rank != 0)
     t0, c0, steps_run, model_s = time.perf_counter(), time.process_time(), 0, 0.0
     epoch = 0
-    running, running_loss = [], torch.zeros((), device=device)  # the loss is summed on the device
+    # The loss and its parts are summed on the device and read once per log interval (a read waits for it).
+    n_running, running = 0, torch.zeros(3, device=device)  # loss, l1, kl
     ddp.train()  # _save puts the model back in training mode
     while step < tc.steps:
         if sampler is not None:
@@ -254,16 +255,16 @@ def train_act(dataset, out: str | Path, tc: ACTTrainConfig | None = None, *, res
             model_s += time.perf_counter() - t_step
             step += 1
             steps_run += 1
-            running_loss += loss.detach().float()
-            running.append((parts["l1"], parts["kl"]))
+            running += torch.stack([loss.detach().float(), parts["l1"].float(), parts["kl"].float()])
+            n_running += 1
             if step % tc.log_every == 0 or step == tc.steps:
-                arr = np.array(running)
+                loss_avg, l1_avg, kl_avg = (running / n_running).tolist()
                 history["step"].append(step)
-                history["loss"].append(float(running_loss) / len(running))
-                history["l1"].append(float(arr[:, 0].mean()))
-                history["kl"].append(float(arr[:, 1].mean()))
+                history["loss"].append(loss_avg)
+                history["l1"].append(l1_avg)
+                history["kl"].append(kl_avg)
                 history["lr"].append(base_lrs[0] * factor)
-                running, running_loss = [], torch.zeros((), device=device)
+                n_running, running = 0, torch.zeros(3, device=device)
                 bar.set_postfix(loss=f"{history['loss'][-1]:.3f}", l1=f"{history['l1'][-1]:.3f}", refresh=False)
             bar.update(1)
             if rank == 0 and (step % tc.save_every == 0 or step == tc.steps):

@@ -99,8 +99,8 @@ def test_small_forward_backward(use_audio):
     assert mu.shape == logvar.shape == (2, config.latent_dim)
 
     loss, info = model.compute_loss(batch)
-    assert set(info) == {"l1", "kl"} and all(isinstance(v, float) for v in info.values())
-    assert loss.item() == pytest.approx(info["l1"] + config.kl_weight * info["kl"], rel=1e-5)
+    assert set(info) == {"l1", "kl"} and all(v.dim() == 0 and not v.requires_grad for v in info.values())
+    assert loss.item() == pytest.approx(float(info["l1"]) + config.kl_weight * float(info["kl"]), rel=1e-5)
     loss.backward()
     grads = {n: p.grad for n, p in model.named_parameters()}
     assert all(g is not None and torch.isfinite(g).all() for g in grads.values())
@@ -177,7 +177,7 @@ def test_masked_l1_ignores_padded_steps():
     torch.manual_seed(1)
     loss_b, info_b = model.compute_loss(changed)
     assert torch.allclose(loss_a, loss_b, rtol=1e-6, atol=1e-6)
-    assert info_a["kl"] == pytest.approx(info_b["kl"], rel=1e-6, abs=1e-7)
+    assert float(info_a["kl"]) == pytest.approx(float(info_b["kl"]), rel=1e-6, abs=1e-7)
 
 
 def test_l1_is_mean_over_non_padded_entries():
@@ -189,7 +189,7 @@ def test_l1_is_mean_over_non_padded_entries():
         actions, _ = model(batch)
     valid = ~batch["action_is_pad"]
     expected = (actions - batch["action"]).abs()[valid].mean()
-    assert info["kl"] == 0.0
+    assert float(info["kl"]) == 0.0
     assert loss.item() == pytest.approx(expected.item(), rel=1e-5)
 
 
