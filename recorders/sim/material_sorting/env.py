@@ -21,7 +21,7 @@ import numpy as np
 from ..sound_sorting.env import SoundSortingSim
 from .drag_sound import V_MIN, DragSound
 from .render import PadRenderer
-from .world import CORRECT_BIN, press_force
+from .world import CORRECT_BIN, PAD_START_X, PAD_START_Y, press_force
 
 
 class MaterialSortingSim(SoundSortingSim):
@@ -32,6 +32,8 @@ class MaterialSortingSim(SoundSortingSim):
     ``SoundSortingSim``'s. After each step ``slide_speed`` (m/s) and ``slide_force`` (N, 0 when the held
     pad does not touch the table) describe the contact; ``slid_m`` sums the distance slid pressed.
     """
+
+    CAP_START_X, CAP_START_Y = PAD_START_X, PAD_START_Y  # the pad's marked spot (world.py)
 
     def __init__(self, seed, film: bool, **kwargs):
         super().__init__(seed, False, **kwargs)

@@ -21,6 +21,11 @@ from ..sound_sorting.world import (  # noqa: F401  (re-exported: the task's worl
 )
 
 PAD_SIDE = 2 * CAP_RADIUS   # m: square footprint (the jaws close on two opposite sides)
+# Where reset() places the pad's centre (m): a marked spot, +-7.5 mm x +-10 mm, inside the 14 mm grasp radius
+# of its middle. Until 2026-12-18 it was sound sorting's 45 x 60 mm, over which ACT trained on 20
+# demonstrations closed 16-22 mm (median) from pads on new scenes: the ablation measured localisation.
+PAD_START_X = (0.180, 0.195)
+PAD_START_Y = (-0.010, 0.010)
 PAD_HEIGHT = CAP_HEIGHT     # m
 
 CONDITIONS = ("film", "paper")

@@ -77,6 +77,10 @@ class SoundSortingSim:
     * ``step``: int control steps since reset
     """
 
+    #: Where reset() places the cap's centre (m, world x and y ranges); a task built on this world sets its own.
+    CAP_START_X = CAP_START_X
+    CAP_START_Y = CAP_START_Y
+
     def __init__(self, seed, has_screw: bool, *, image_size: tuple[int, int] = (96, 128),
                  control_rate_hz: float = 50.0, audio_rate: int = SAMPLE_RATE, pixel_noise: float = 2.0,
                  start_time_ns: int = 1_000_000_000):
@@ -108,7 +112,7 @@ class SoundSortingSim:
             self.has_screw = bool(has_screw)
         rng = self._scene_rng
         # Scene draws, in a fixed order: they never depend on the condition.
-        self.cap_xy0 = np.array([rng.uniform(*CAP_START_X), rng.uniform(*CAP_START_Y)])
+        self.cap_xy0 = np.array([rng.uniform(*self.CAP_START_X), rng.uniform(*self.CAP_START_Y)])
         self.q = np.clip(HOME_POSE + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 1, 2, 3]), *JOINT_LIMITS.T)
         self.renderer = SceneRenderer(self.camera, rng, self._pixel_rng, self.pixel_noise)  # the episode's look
         self.q_prev = self.q.copy()
