@@ -329,6 +329,28 @@ def _sim_act_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _probe_listening_section(results: list[dict]) -> str:
+    """The offline listening probe (``probe_act_listening.py``) of trained ACT audio arms on their paired demos."""
+    results = [r for r in results if r.get("kind") == "probe_listening"]
+    if not results:
+        return ""
+    rows = ["## Does the trained policy listen? (offline, on its paired training demonstrations)", "",
+            "`python benchmarks/probe_act_listening.py RUN DATA`: at the 40 control steps before a pair's demonstrations "
+            "part (every 5th), how often the predicted chunk's last 10 actions are nearer the episode's own chunk than "
+            "its partner's, with its own audio, with the partner's audio (images and state unchanged), and with the "
+            "posterior latent instead of zero; Wilson 95% over frames. Listening: own near 1, partner's near 0.", "",
+            "| result | run | pairs | own audio | partner's audio | posterior latent | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        f = r["figures"]
+        cell = {k: f"{v['rate']:.2f} [{v['ci95'][0]:.2f}, {v['ci95'][1]:.2f}] ({v['nearer_own']}/{v['frames']})"
+                for k, v in f.items()}
+        rows.append(f"| `{r['name']}` | `{Path(r['run']).name}` | {r['pairs']} | {cell['own_audio']} | "
+                    f"{cell['partner_audio']} | {cell['posterior_latent']} | `{r['command']}` | {r['commit'][:7]} | "
+                    f"{r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def _train_overhead_section(results: list[dict]) -> str:
     """Trainer against model-only rate (``bench_train_overhead.py``)."""
     results = [r for r in results if r.get("kind") == "train_overhead"]
@@ -485,7 +507,7 @@ def render() -> str:
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
             + _listen_section(results) + _sim_speed_section(results) + _sim_experts_section(results)
-            + _pour_experts_section(results) + _pour_act_section(results) + _sim_act_section(results)
+            + _pour_experts_section(results) + _pour_act_section(results) + _sim_act_section(results) + _probe_listening_section(results)
             + _train_overhead_section(results)
             + _vs_lerobot_section(results))
 
