@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     write_result(args.results, f"probe_listening_{name}.json", {
         "name": f"probe_listening_{name}", "kind": "probe_listening", **stamp("benchmarks/probe_act_listening.py", argv, load_before),
         "run": str(args.run), "data": str(args.data), "before": args.before, "every": args.every,
-        "threshold": args.threshold, "pairs": pairs, "pairs_without_parting": skipped, "figures": figures})
+        "threshold": args.threshold, "pairs": pairs, "pairs_without_parting": skipped, "probes": figures})
     return 0
 
 

@@ -342,7 +342,7 @@ def _probe_listening_section(results: list[dict]) -> str:
             "| result | run | pairs | own audio | partner's audio | posterior latent | command | commit | date | load avg |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
-        f = r["figures"]
+        f = r["probes"]
         cell = {k: f"{v['rate']:.2f} [{v['ci95'][0]:.2f}, {v['ci95'][1]:.2f}] ({v['nearer_own']}/{v['frames']})"
                 for k, v in f.items()}
         rows.append(f"| `{r['name']}` | `{Path(r['run']).name}` | {r['pairs']} | {cell['own_audio']} | "
