@@ -22,12 +22,9 @@ Wilson 95% intervals, outcomes, and per arm how far it closed, how hard it held 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.provenance import stamp, write_result  # noqa: E402
 
 
 def run_arm(seed: int, scenes: int, **expert) -> tuple[list[dict], list[str]]:
@@ -99,18 +96,13 @@ def main(argv=None) -> int:
           + ", ".join(f"{w:g}: {selection[w]}/{test_sweep[w]}" for w in widths))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
     from miccheck_data.rollouts import wilson
 
     result = {
         "name": "pick_and_pour_sim_experts", "kind": "pick_and_pour_experts",
-        "command": " ".join(["python", "benchmarks/bench_pick_and_pour_sim.py", *(argv if argv is not None else sys.argv[1:])]),
+        **stamp("benchmarks/bench_pick_and_pour_sim.py", argv, load_before),
         "seeds": {"test_scenes": args.seed, "select_scenes": args.select_seed, "expert_variation": "rng([seed, i, 1])"},
-        "scenes": args.scenes, "commit": commit, "commit_dirty": dirty,
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-        "load_average_before": load_before, "load_average_after": os.getloadavg(), "seconds": round(elapsed, 1),
+        "scenes": args.scenes, "seconds": round(elapsed, 1),
         "timings": timings, "fixed_width_mm": best, "arms": arms,
         "fixed_sweep": {"widths_mm": widths, "selection_successes": [selection[w] for w in widths],
                         "test_successes": [test_sweep[w] for w in widths], "episodes": n,
@@ -119,10 +111,7 @@ def main(argv=None) -> int:
                                          "widths_mm": [w for w in widths if test_sweep[w] == best_test]}},
         "details": {"listening": listening[0], "fixed": fixed[0], "conditions": listening[1]},
     }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / "pick_and_pour_sim_experts.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, "pick_and_pour_sim_experts.json", result)
     return 0
 
 

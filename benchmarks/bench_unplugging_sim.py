@@ -24,19 +24,16 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import os
-import subprocess
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.provenance import stamp, write_result  # noqa: E402
 
 
 def _arm(rows: list[dict]) -> dict:
@@ -113,23 +110,15 @@ def main(argv=None) -> int:
     print(f"best fixed: {b['pull_s']} s -> {b['success_rate']:.2f} {b['ci95']} {b['failures']}; "
           f"per condition {summary['best_fixed_per_condition']['pull_s']} -> "
           f"{summary['best_fixed_per_condition']['success_rate']:.2f} {summary['best_fixed_per_condition']['ci95']}")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
     result = {
         "name": "unplugging_sim_experts", "kind": "sim_experts", "task": "unplugging",
-        "command": " ".join(["python", "benchmarks/bench_unplugging_sim.py", *(argv if argv is not None else sys.argv[1:])]),
+        **stamp("benchmarks/bench_unplugging_sim.py", argv, load_before),
         "seed": args.seed, "scenes": [f"({args.seed}, {i})" for i in range(args.scenes)], "per_condition": args.scenes,
-        "simulator_version": SIMULATOR_VERSION, "commit": commit, "commit_dirty": dirty,
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-        "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        "simulator_version": SIMULATOR_VERSION,
         "seconds": {**timing, "total": round(time.perf_counter() - t_start, 1)},
         "summary": summary, "arms": arms, "fixed_grid": grid,
     }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / "unplugging_sim_experts.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, "unplugging_sim_experts.json", result)
     return 0
 
 

@@ -19,6 +19,13 @@ __all__ = ["STAGING", "write_successful_demonstrations"]
 STAGING = ".staging-demos"  # the staging dataset's folder inside the output folder, gone when done
 
 
+def _row(entry: dict) -> dict:
+    """A manifest entry as the summary lists it: id, scene, condition, outcome, success."""
+    labels = entry.get("labels") or {}
+    return {"episode_id": entry["episode_id"], "scene": labels.get("scene"), "condition": labels.get("condition"),
+            "outcome": labels.get("outcome"), "success": bool(entry.get("success"))}
+
+
 def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool) -> list[dict]:
     """The staged entries kept: by scene (in order), the successful ones, ``per_condition`` of each condition.
     An episode without a ``scene`` label (sound sorting's direct writer) has the scene of its place in the
@@ -88,16 +95,10 @@ def write_successful_demonstrations(write_demonstrations, dataset_root: str | Pa
             moved.append(dst)
         ds.add_episodes(moved)
         ids = {e["episode_id"] for e in kept}
-        discarded = [{"episode_id": e["episode_id"], "scene": (e.get("labels") or {}).get("scene"),
-                      "condition": (e.get("labels") or {}).get("condition"),
-                      "outcome": (e.get("labels") or {}).get("outcome"), "success": bool(e.get("success"))}
-                     for e in staged.entries if e["episode_id"] not in ids]
+        discarded = [_row(e) for e in staged.entries if e["episode_id"] not in ids]
         recorded = len(staged.entries)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     ds = Dataset.open(root)
-    eps = [{"episode_id": e["episode_id"], "condition": (e.get("labels") or {}).get("condition"),
-            "scene": (e.get("labels") or {}).get("scene"), "success": bool(e.get("success")),
-            "outcome": (e.get("labels") or {}).get("outcome"), "duration_s": round(float(e.get("duration_s", 0)), 3)}
-           for e in ds.entries]
+    eps = [{**_row(e), "duration_s": round(float(e.get("duration_s", 0)), 3)} for e in ds.entries]
     return {"root": str(root), "episodes": eps, "success_rate": 1.0, "recorded": recorded, "discarded": discarded}
