@@ -32,18 +32,21 @@ from .model import ACT
 from .normalize import ACTION, AUDIO, STATE, STD_EPS, ACTNormalizer
 
 FORMAT = "miccheck-act-policy/2"
-NORMALIZED_FEATURES = (STATE, ACTION)
+NORMALIZED_FEATURES = (STATE, ACTION, AUDIO)
 
 
 def normalize_batch(batch: dict[str, Tensor], stats: Mapping[str, Mapping[str, Any]]) -> dict[str, Tensor]:
-    """A shallow copy of a torch batch with observation.state and action (if present) normalised by
-    ``stats`` ({feature: {"mean", "std"}}), as ``ACTNormalizer`` does."""
+    """A shallow copy of a torch batch with every feature of ``stats`` ({feature: {"mean", "std"}}) that it
+    holds normalised as ``ACTNormalizer`` does: observation.state and action per dimension,
+    observation.audio (..., n_mels, frames) per Mel bin."""
     out = dict(batch)
     for feature in NORMALIZED_FEATURES:
-        if feature in out:
-            x = out[feature]
+        if feature in out and feature in stats:
+            x = out[feature].float()
             mean = torch.as_tensor(np.asarray(stats[feature]["mean"]), dtype=x.dtype, device=x.device)
             std = torch.as_tensor(np.asarray(stats[feature]["std"]), dtype=x.dtype, device=x.device)
+            if feature == AUDIO:
+                mean, std = mean[:, None], std[:, None]
             out[feature] = (x - mean) / (std + STD_EPS)
     return out
 

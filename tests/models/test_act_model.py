@@ -317,6 +317,20 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
         np.testing.assert_array_equal(a, b)
 
 
+def test_normalize_batch_matches_the_policy_normaliser_on_every_feature():
+    """Offline tools (the listening probe, motion weights) normalise through normalize_batch: it must give
+    what the trained model saw, audio per Mel bin included."""
+    from miccheck_models.act import ACTNormalizer, normalize_batch
+
+    config = ACTConfig.small(chunk_size=8)
+    stats = make_stats(config)
+    batch = make_batch(config)
+    ours, theirs = normalize_batch(batch, stats), ACTNormalizer(config, stats)(batch)
+    for feature in ("observation.state", "action", "observation.audio"):
+        torch.testing.assert_close(ours[feature], theirs[feature])
+        assert not torch.equal(ours[feature], batch[feature])
+
+
 def test_config_json_round_trip_and_validation():
     for config in (ACTConfig.paper(), ACTConfig.small(use_audio=False, temporal_ensemble_coeff=0.01)):
         d = json.loads(json.dumps(config.to_dict()))
