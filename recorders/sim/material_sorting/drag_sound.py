@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-F_REF = 1.5     # N: the reference normal force (the expert presses 0.8-3 N)
+F_REF = 1.5     # N: the reference normal force (the expert presses 1.6-2.6 N)
 V_REF = 0.05    # m/s: the reference sliding speed
 V_MIN = 0.002   # m/s: slower is sticking, silent
 V_SQUEAK = 0.01  # m/s: the film squeaks only above this speed

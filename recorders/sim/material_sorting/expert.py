@@ -63,7 +63,7 @@ class PadExpert:
         pose = lambda xyz, grip: inverse_kinematics(xyz, roll_deg=roll, gripper=grip)  # noqa: E731
         grasp_xy = pad[:2] + rng.normal(0, 0.002, 2)
         grasp_z = PAD_HEIGHT / 2 + u(-0.002, 0.002)
-        press = u(0.0005, 0.002)         # m the jaws push the pad's face into the table
+        press = u(0.003, 0.005)          # m the jaws push the pad's face into the table (world.press_force)
         hover_z = u(0.065, 0.08)
         idle, t_approach, t_descend = u(0.15, 0.5), u(1.1, 1.5), u(0.6, 0.8)
         t_close, t_hold, t_press = u(0.35, 0.5), u(0.15, 0.3), u(0.2, 0.3)

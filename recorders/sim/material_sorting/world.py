@@ -37,10 +37,14 @@ CORRECT_BIN = {"film": "left", "paper": "right"}
 LABELS_BASE = {"task": "material_sorting", "object": "sticky_note_pad", "interaction": "drag"}
 
 #: Normal force (N) of the held pad on the table: its weight plus the jaws' foam pressed down by
-#: ``depth`` (m) below the table top, a linear spring up to ``MAX_PRESS_M``.
+#: ``depth`` (m) below the table top, a linear spring up to ``MAX_PRESS_M``. The foam is soft (500 N/m):
+#: the demonstrator pushes 3-5 mm past the touch (1.6-2.6 N), as a person pressing a pad onto a table
+#: does. Until 2026-12-18 it was 1500 N/m pushed 0.5-2 mm, and ACT trained on 20 demonstrations held
+#: the pad within a millimetre above the table on new scenes: 22 of 30 rollouts slid it less than 10 mm
+#: pressed (the demonstrations 60 mm), so they never heard the face they were to sort by.
 PAD_WEIGHT_N = 0.08
-PRESS_N_PER_M = 1500.0
-MAX_PRESS_M = 0.004
+PRESS_N_PER_M = 500.0
+MAX_PRESS_M = 0.008
 
 
 def press_force(depth_m: float) -> float:

@@ -55,7 +55,7 @@ def test_film_and_paper_look_alike_and_differ_in_sound_only_while_sliding():
     a, b = sim_f.samples_before_step(s0), sim_f.samples_before_step(s1)
     differs = film["audio"][:, 0] != paper["audio"][:, 0]
     assert differs[a:b].mean() > 0.9
-    assert not differs[:a].any() and not differs[b + 24_000:].any()
+    assert not differs[:a].any() and not differs[b + 36_000:].any()  # a burst rings up to 0.75 s on
     assert film["outcome"] == paper["outcome"] == "left"
     assert film["success"] and not paper["success"]
     # the pad was grasped, pressed and slid twice 3 cm, then landed in the bin
