@@ -280,7 +280,10 @@ def _placement(r: dict) -> str:
     p = r.get("placement_mm")
     if not p:
         return "wide (not recorded)"
-    return ", ".join(f"{k.rsplit('_', 1)[1]} {v[0]:g} to {v[1]:g}" for k, v in p.items())
+    shown = ", ".join(f"{k.rsplit('_', 1)[1]} {v[0]:g} to {v[1]:g}" for k, v in p.items())
+    if r.get("task") == "material-sorting" and "expert_press" not in p:  # before the press was recorded
+        shown += ", press 0.5 to 2 (not recorded)"
+    return shown
 
 
 def _demos(r: dict) -> str:

@@ -48,10 +48,12 @@ def variant_fields(args) -> dict:
 def placement_mm(task: str) -> dict:
     """Where the task's world places its object (the ranges reset() draws from, mm), for the results file:
     the pick-and-pour, unplugging and material-sorting ranges changed on 2026-12-18 and a result says which it
-    ran on."""
+    ran on; for material sorting also how far the demonstrator presses the pad (``expert_press``, changed the
+    same day)."""
     import importlib
 
     world = importlib.import_module(f"recorders.sim.{task.replace('-', '_')}.world")
-    names = [n for n in ("CAP_START_X", "CAP_START_Y", "PAD_START_X", "PAD_START_Y", "SOCKET_X", "SOCKET_Y")
+    names = [n for n in ("CAP_START_X", "CAP_START_Y", "PAD_START_X", "PAD_START_Y", "SOCKET_X", "SOCKET_Y",
+                         "EXPERT_PRESS")
              if hasattr(world, n)]
     return {n.lower(): [round(1e3 * v, 1) for v in getattr(world, n)] for n in names}

@@ -15,7 +15,7 @@ import numpy as np
 from ..sound_sorting.expert import min_jerk
 from .env import MaterialSortingSim
 from .listen import tonality
-from .world import BIN_CENTRES, HOME_POSE, PAD_HEIGHT, inverse_kinematics
+from .world import BIN_CENTRES, EXPERT_PRESS, HOME_POSE, PAD_HEIGHT, inverse_kinematics
 
 # The slide: one practised gesture (fixed, as sound sorting's shake): towards the robot and back.
 SLIDE_M = 0.03          # stroke length, m
@@ -63,7 +63,7 @@ class PadExpert:
         pose = lambda xyz, grip: inverse_kinematics(xyz, roll_deg=roll, gripper=grip)  # noqa: E731
         grasp_xy = pad[:2] + rng.normal(0, 0.002, 2)
         grasp_z = PAD_HEIGHT / 2 + u(-0.002, 0.002)
-        press = u(0.003, 0.005)          # m the jaws push the pad's face into the table (world.press_force)
+        press = u(*EXPERT_PRESS)         # m the jaws push the pad's face into the table (world.press_force)
         hover_z = u(0.065, 0.08)
         idle, t_approach, t_descend = u(0.15, 0.5), u(1.1, 1.5), u(0.6, 0.8)
         t_close, t_hold, t_press = u(0.35, 0.5), u(0.15, 0.3), u(0.2, 0.3)

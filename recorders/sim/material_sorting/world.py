@@ -45,6 +45,7 @@ LABELS_BASE = {"task": "material_sorting", "object": "sticky_note_pad", "interac
 PAD_WEIGHT_N = 0.08
 PRESS_N_PER_M = 500.0
 MAX_PRESS_M = 0.008
+EXPERT_PRESS = (0.003, 0.005)  # m: how far past the touch the demonstrator pushes (drawn per episode)
 
 
 def press_force(depth_m: float) -> float:
