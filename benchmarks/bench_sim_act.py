@@ -15,7 +15,8 @@ Every step is the command a user runs (each printed with its time):
 The default, 15 scenes x 2 conditions = 30 rollouts per arm on scene seed 4000 (never used to choose a
 preset), matches the issue's 30 episodes per arm. Per arm: success per condition and overall with Wilson
 95% intervals, failure classes counted apart, scene pairs (for a task with bins, the vision ceiling: one
-success per pair), and for the audio arm the swapped-audio rollouts (each scene heard under the other
+success per pair; for material sorting, how many rollouts slid the pad pressed as the demonstrations do,
+``recorders.sim.material_sorting.slides``), and for the audio arm the swapped-audio rollouts (each scene heard under the other
 condition: for a task with bins, how many decisions follow the fed audio). A run or an evaluation already in
 --work is reused, not repeated. Writes ``benchmarks/results/act_<task>_demos<D>_scene<S>[_<arm>].json``
 (command, seeds, commit, date, machine, threads, load average, every command's time). pick-and-pour has its
@@ -91,6 +92,10 @@ def main(argv=None) -> int:
                      *(["--swap-audio"] if swap else [])], log)
             table = success_table(out / "rollouts")
             table.pop("details")
+            if task == "material-sorting":  # did the policy make the sound it sorts by?
+                from recorders.sim.material_sorting.slides import slide_summary
+
+                table["slides"] = slide_summary(out / "rollouts")
             table["train_seconds"] = train.get("seconds")
             tables[arm + (" (swapped audio)" if swap else "")] = table
     for name, table in tables.items():

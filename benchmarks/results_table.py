@@ -301,7 +301,9 @@ def _sim_act_section(results: list[dict]) -> str:
             "`python benchmarks/bench_sim_act.py --task TASK`: 20 demonstrations (10 per condition), both arms trained "
             "on them with the task's preset (paired scenes: 10 scenes, each under both conditions, "
             "`miccheck synth --paired-scenes`; successes only: `--successes-only`), recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
-            "never used to choose the preset; k/n with 95% Wilson intervals. Failures are counted apart. Swapped "
+            "never used to choose the preset; k/n with 95% Wilson intervals. Failures are counted apart; for material "
+            "sorting, \"slid >= 30 mm pressed\" counts the rollouts that slid the pad on the table as the "
+            "demonstrations do (about 60 mm), the only time its face is heard. Swapped "
             "audio: for a task with bins, grasped rollouts whose bin follows the fed audio; without bins, the "
             "success rate under the other condition's audio.", "",
             "| result | task | arm | demos (ok) | object placed (mm) | scene seed | per condition | overall | failures | "
@@ -320,6 +322,9 @@ def _sim_act_section(results: list[dict]) -> str:
             if g and g["closed"]:
                 fails += (f"; misses closed {g['miss_mm']['median']:.0f} mm off (median; radius "
                           f"{t['grasp_closes']['radius_mm']:.0f})")
+            sl = (t.get("slides") or {}).get("overall")
+            if sl:
+                fails += f"; slid >= {t['slides']['slid_enough_mm']:g} mm pressed {sl['slid_enough']}/{sl['rollouts']}"
             sp = t["scene_pairs"]
             pairs = (f"{sp['pairs']}: both {sp['all']}, neither {sp['none']}"
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))

@@ -18,6 +18,7 @@ from miccheck_data import Dataset
 from miccheck_data.rollouts import success_table
 from recorders.sim.material_sorting import MaterialSortingSim, PadExpert, scripted_demo, tonality
 from recorders.sim.material_sorting.rig import MaterialSortingRig, PadExpertSource, rollout_plans
+from recorders.sim.material_sorting.slides import slide_summary
 
 SIZE = (24, 32)  # small frames: the tests here are about the task, not the pixels' detail
 
@@ -107,6 +108,9 @@ def test_informed_expert_sorts_both_conditions_through_the_rig(tmp_path):
     assert all(r.labels["grasped"] == "true" for r in results)
     out = [e.data for e in ds.reader(0).events("sim_outcome")][0]
     assert out["slid_m"] > 0.05 and out["squeak_bursts"] > 0  # episode 0: film
+    slides = slide_summary(ds)  # the expert makes the sound it sorts by, in every rollout
+    assert slides["overall"]["slid_enough"] == 4 and slides["conditions"]["film"]["rollouts"] == 2
+    assert slides["overall"]["median_mm"] > 50
 
 
 def test_a_policy_that_does_not_listen_succeeds_at_most_once_per_pair(tmp_path):
@@ -160,4 +164,6 @@ def test_train_and_rollout_from_the_command_line(tmp_path):
     ds = Dataset.open(ro)
     assert {e["labels"]["task"] for e in ds.entries} == {"material_sorting"}
     assert all(e["labels"]["outcome"] == "none" for e in ds.entries)  # 0.3 s: no pad sorted yet
+    slides = slide_summary(ro)  # nor slid
+    assert (slides["overall"]["rollouts"], slides["overall"]["slid_enough"], slides["overall"]["median_mm"]) == (2, 0, 0.0)
     assert validate_path(demos) == [] and validate_path(ro) == []
