@@ -80,7 +80,8 @@ def cmd_eval_act(args) -> int:
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
                          temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds,
-                         swap_audio=args.swap_audio, task=args.sim, device=args.device)
+                         swap_audio=args.swap_audio, task=args.sim, device=args.device,
+                         precision=args.precision)
     print(format_table(s["table"]))
     from .act.evaluate import default_out_name, results_name
 
@@ -262,6 +263,8 @@ def register(sub) -> None:
                         "(OUT default: RUN/eval_seed<SEED>_swapped_audio); the table counts decisions that follow "
                         "the audio")
     a.add_argument("--device", help="where the policy runs: " + DEVICE_HELP.split(": ", 1)[1])
+    a.add_argument("--precision", choices=("float32", "bfloat16"), default=None,
+                   help="the policy's image backbone precision (miccheck rollout --precision; default float32)")
     a.set_defaults(func=cmd_eval_act)
 
     p = sub.add_parser("classify", help="label each window of an audio file with a trained Mel-CNN")

@@ -13,8 +13,8 @@ is recorded as an episode.
 
 The policy comes from the entry-point group ``miccheck.policies`` (ACT: ``miccheck_models.act.rollout:
 load_action_source``), so ``recorders`` never imports a model package. A loader is called as
-``load(run, n_action_steps=, temporal_ensemble=, mic=, camera_map=, threads=[, device=])`` (``device`` only
-when ``--device`` is given) and returns an action
+``load(run, n_action_steps=, temporal_ensemble=, mic=, camera_map=, threads=[, device=][, precision=])``
+(``device``, ``precision`` only when ``--device``, ``--precision`` are given) and returns an action
 source (``next_action(observation)``; optional ``begin_episode(plan, index)`` (the session's episode hook),
 ``control_rate_hz``, ``audio_rate``, ``image_size``, ``task``, ``describe()``, ``calls``, ``mean_step_ms``) or
 None when ``run`` is not its kind of run. After recording, the success table of the new episodes (``miccheck_data.rollouts``) is printed.
@@ -66,6 +66,9 @@ def register(sub) -> None:
     p.add_argument("--device", default=None,
                    help="where the policy runs: cpu, cuda or cuda:N (default: the policy's choice; ACT: cuda when "
                         "present, else cpu); passed to the policy loader")
+    p.add_argument("--precision", choices=("float32", "bfloat16"), default=None,
+                   help="the policy's inference precision (ACT: its image backbone; bfloat16 where the CPU has "
+                        "AMX/AVX512-BF16 or the GPU is Ampere or later; default float32); passed to the policy loader")
     p.add_argument("--json", action="store_true", help="print the success table as JSON (also with --quiet)")
     p.add_argument("--quiet", action="store_true", help="no status line and no text table")
     p.set_defaults(func=cmd_rollout)
@@ -163,6 +166,8 @@ def cmd_rollout(args) -> int:
                        mic=args.mic_name, camera_map=_camera_map(args.camera_map), threads=args.threads)
         if args.device is not None:  # only when given: a policy loader without the option still loads
             options["device"] = args.device
+        if args.precision is not None:
+            options["precision"] = args.precision
     except ValueError as exc:
         print(f"miccheck: error: rollout: {exc}", file=sys.stderr)
         return 2

@@ -62,7 +62,7 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
                      out: str | Path | None = None, save_frames: bool = True,
                      temporal_ensemble: float | None = None, n_action_steps: int | None = None,
                      max_seconds: float | None = None, swap_audio: bool = False, task: str = "sound-sorting",
-                     device: str | None = None) -> dict:
+                     device: str | None = None, precision: str | None = None) -> dict:
     """Record ``episodes_per_condition`` rollouts per condition (scene i: seed ``(seed, i)``, the same scenes
     under every condition) of simulated ``task`` (a ``miccheck rollout --sim`` name) into ``out/rollouts`` and
     write ``out/eval_<task>.json`` (``results_name``; + a frame strip
@@ -77,7 +77,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
     (default: the run's); ``max_seconds``: episode length limit (default: the rig's, 15 s). ``swap_audio``:
     the swapped-audio control (each episode hears the same scene under the other condition; ``out``
     defaults to ``RUN/eval_seed<seed>_swapped_audio``). ``device``: where the policy runs (``miccheck rollout
-    --device``; None: cuda when present, else cpu).
+    --device``; None: cuda when present, else cpu); ``precision``: its inference precision (``miccheck
+    rollout --precision``; None: float32).
 
     Returns the JSON written: ``success_rate`` / ``successes`` / ``outcomes`` per condition,
     ``overall_success_rate``, ``details`` (per rollout: condition, episode (scene index), episode_id,
@@ -116,6 +117,8 @@ def evaluate_act_sim(run: str | Path, *, episodes_per_condition: int = 10, seed:
         argv.append("--swap-audio")
     if device is not None:
         argv += ["--device", str(device)]
+    if precision is not None:
+        argv += ["--precision", str(precision)]
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):  # the table, as JSON, with the task's own bins
         code = miccheck(argv)

@@ -23,6 +23,11 @@ What differs from the plain path (each exact up to float rounding; measured gain
   on the un-shifted input, plus a cached ``pos @ W_q + b_q`` / ``pos @ W_k + b_k`` (the position
   embeddings are constant), instead of adding ``pos`` and projecting q, k and v apart.
 * It all runs under ``torch.inference_mode``; the returned chunk is cloned into an ordinary tensor.
+* ``ACT.set_inference_precision("bfloat16")`` (opt-in; ``miccheck rollout|eval act --precision bfloat16``):
+  the folded ResNet's weights and activations in bfloat16 (folded in float32 first), through oneDNN, which
+  uses AMX / AVX512-BF16 where the CPU has them; a non-ResNet backbone under ``torch.autocast``. The
+  features come back as float32 and the transformer is unchanged. Not exact: the chunk differs from the
+  float32 one by up to a few percent of its spread (``tests/models/test_act_fast_eval.py``).
 
 The folded weights and projected position embeddings are cached on the module and rebuilt when any of its
 parameters or buffers changes (in-place updates bump a tensor's version counter; ``load_state_dict`` and
@@ -80,6 +85,14 @@ def fold_batch_norm(conv: torch.nn.Conv2d, bn: FrozenBatchNorm2d, onednn: bool) 
         bias = bias + conv.bias * scale
     weight = (conv.weight * scale[:, None, None, None]).contiguous()
     return FoldedConv(weight, bias.contiguous(), list(conv.stride), list(conv.padding), list(conv.dilation), onednn)
+
+
+def _cast(conv: FoldedConv, dtype: torch.dtype | None) -> FoldedConv:
+    """``conv`` with its weight and bias in ``dtype`` (None: unchanged)."""
+    if dtype is None or conv.weight.dtype == dtype:
+        return conv
+    return FoldedConv(conv.weight.to(dtype).contiguous(), conv.bias.to(dtype), conv.stride, conv.padding,
+                      conv.dilation, conv.onednn)
 
 
 class WinogradConv:
@@ -181,19 +194,26 @@ def is_foldable_resnet(backbone: torch.nn.Module) -> bool:
 class FoldedResNet:
     """uint8 images (N, 3, H, W) -> (stride-32 features (N, C, h, w), stride-8 map or None), channels-last."""
 
-    def __init__(self, backbone: torch.nn.Module, mean: Tensor, std: Tensor, onednn: bool):
+    def __init__(self, backbone: torch.nn.Module, mean: Tensor, std: Tensor, onednn: bool,
+                 dtype: torch.dtype | None = None):
+        """``dtype``: of the folded weights and activations (default: the backbone's); the folding itself is
+        computed in the backbone's precision first. The outputs come back in the backbone's dtype."""
+        def fold(conv, bn) -> FoldedConv:
+            return _cast(fold_batch_norm(conv, bn, onednn), dtype)
+
+        self.out_dtype = backbone.conv1.weight.dtype
         stem = fold_batch_norm(backbone.conv1, backbone.bn1, onednn)
         self.pad = stem.padding
-        self.stem, self.pad_value = fold_image_normalisation(stem, mean.flatten(), std.flatten())
+        stem, pad_value = fold_image_normalisation(stem, mean.flatten(), std.flatten())
+        self.stem, self.pad_value = _cast(stem, dtype), pad_value.to(dtype or pad_value.dtype)
         pool = backbone.maxpool
         self.pool = (pool.kernel_size, pool.stride, pool.padding)
         self.layers = []
         for name in ("layer1", "layer2", "layer3", "layer4"):
             blocks = []
             for b in getattr(backbone, name):
-                down = None if b.downsample is None else fold_batch_norm(b.downsample[0], b.downsample[1], onednn)
-                blocks.append((FastConv(fold_batch_norm(b.conv1, b.bn1, onednn)),
-                               FastConv(fold_batch_norm(b.conv2, b.bn2, onednn)), down))
+                down = None if b.downsample is None else fold(b.downsample[0], b.downsample[1])
+                blocks.append((FastConv(fold(b.conv1, b.bn1)), FastConv(fold(b.conv2, b.bn2)), down))
             self.layers.append(blocks)
 
     def stem_input(self, images: Tensor) -> Tensor:
@@ -216,8 +236,8 @@ class FoldedResNet:
                 identity = x if down is None else down(x)
                 x = conv2(conv1(x, relu=True), relu=True, add=identity)
             if i == 1 and stride8:
-                mid = x
-        return x, mid
+                mid = x.to(self.out_dtype)
+        return x.to(self.out_dtype), mid
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -307,13 +327,15 @@ def fingerprint(model: torch.nn.Module) -> tuple:
 class EvalPlan:
     """What the eval forward precomputes from the weights of ``model`` (an ``ACT``) for one image size."""
 
-    def __init__(self, model, image_hw: tuple[int, int], device: torch.device, dtype: torch.dtype):
+    def __init__(self, model, image_hw: tuple[int, int], device: torch.device, dtype: torch.dtype,
+                 precision: str = "float32"):
         from .model import sinusoidal_2d
 
         config = model.config
-        onednn = device.type == "cpu" and dtype == torch.float32 and _POINTWISE is not None \
-            and torch.backends.mkldnn.is_available()
-        self.resnet = FoldedResNet(model.backbone, model.image_mean, model.image_std, onednn) \
+        self.backbone_dtype = torch.bfloat16 if precision == "bfloat16" else dtype
+        onednn = device.type == "cpu" and self.backbone_dtype in (torch.float32, torch.bfloat16) \
+            and _POINTWISE is not None and torch.backends.mkldnn.is_available()
+        self.resnet = FoldedResNet(model.backbone, model.image_mean, model.image_std, onednn, self.backbone_dtype) \
             if is_foldable_resnet(model.backbone) else None
         # Feature-map size of the backbone at this image size, from a dry run on one image.
         probe = torch.zeros((1, 3, *image_hw), dtype=torch.uint8, device=device)
@@ -330,7 +352,7 @@ class EvalPlan:
         w = model.encoder_img_feat_input_proj
         self.proj_weight = w.weight.flatten(1)  # (D, C): the 1x1 conv as a matrix
         self.proj_bias = w.bias
-        self.key = (fingerprint(model), tuple(image_hw))
+        self.key = (fingerprint(model), tuple(image_hw), precision)
 
     def backbone(self, model, images: Tensor, stride8: bool) -> tuple[Tensor, Tensor | None]:
         """uint8 (N, 3, H, W) -> (features (N, C, h, w), stride-8 map or None)."""
@@ -338,21 +360,25 @@ class EvalPlan:
             return self.resnet(images, stride8)
         x = (images.to(model.image_mean.dtype) / 255.0 - model.image_mean) / model.image_std
         x = x.contiguous(memory_format=torch.channels_last)
-        if not stride8:
-            return model.backbone(x), None
-        from .model import _STRIDE8_SPLIT
+        dtype = model.image_mean.dtype
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.backbone_dtype == torch.bfloat16):
+            if not stride8:
+                return model.backbone(x).to(dtype), None
+            from .model import _STRIDE8_SPLIT
 
-        split = _STRIDE8_SPLIT[model.config.backbone]
-        mid = model.backbone[:split](x)
-        return model.backbone[split:](mid), mid
+            split = _STRIDE8_SPLIT[model.config.backbone]
+            mid = model.backbone[:split](x)
+            return model.backbone[split:](mid).to(dtype), mid.to(dtype)
 
 
 def plan_for(model, image_hw: tuple[int, int]) -> EvalPlan:
-    """The model's cached plan, rebuilt when its weights, device, dtype or the image size changed."""
+    """The model's cached plan, rebuilt when its weights, device, dtype, the image size or its
+    ``inference_precision`` changed."""
     plan = model.__dict__.get("_eval_plan")
-    if plan is None or plan.key != (fingerprint(model), tuple(image_hw)):
+    precision = getattr(model, "inference_precision", "float32")
+    if plan is None or plan.key != (fingerprint(model), tuple(image_hw), precision):
         p = model.encoder_latent_input_proj.weight
-        plan = EvalPlan(model, image_hw, p.device, p.dtype)
+        plan = EvalPlan(model, image_hw, p.device, p.dtype, precision)
         model.__dict__["_eval_plan"] = plan
     return plan
 

@@ -115,7 +115,8 @@ class PolicyActionSource:
 
 def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensemble: float | None = None,
                        mic: str | None = None, camera_map: dict | None = None,
-                       threads: int | None = None, device: str | None = None) -> PolicyActionSource | None:
+                       threads: int | None = None, device: str | None = None,
+                       precision: str = "float32") -> PolicyActionSource | None:
     """The ``miccheck.policies`` entry point ``act``: a :class:`PolicyActionSource` for the ACT run folder
     ``run``, or None when ``run`` is a folder but not an ACT run (another policy's). ``MicCheckError`` for
     a missing folder or a damaged ACT run.
@@ -125,7 +126,8 @@ def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensem
     ``mic``: the rig's microphone to listen to (default: its first); ``camera_map``: policy camera -> rig
     camera; ``threads``: torch threads for inference (the recorder's threads share the cores); ``device``:
     where the policy runs (None: cuda when present, else cpu; ``MicCheckError`` naming ``--device`` for cuda
-    without a GPU).
+    without a GPU); ``precision``: ``ACT.set_inference_precision`` (``MicCheckError`` naming ``--precision``
+    where the device has no fast bfloat16).
     """
     from ..device import resolve_device
     from ..run_folder import ACT, kind_of, read_json
@@ -138,6 +140,12 @@ def load_action_source(run, *, n_action_steps: int | None = None, temporal_ensem
 
         torch.set_num_threads(max(1, int(threads)))
     policy = ACTPolicy.load(folder, device=resolve_device(device))
+    try:
+        policy.model.set_inference_precision(precision)
+    except ValueError as exc:
+        from miccheck_data.errors import MicCheckError
+
+        raise MicCheckError(None, "--precision", str(exc)) from None
     if temporal_ensemble is not None:
         policy.config = dataclasses.replace(policy.config, temporal_ensemble_coeff=float(temporal_ensemble),
                                             n_action_steps=1)

@@ -8,6 +8,7 @@ from torchvision.ops import FrozenBatchNorm2d
 
 from miccheck_models.act import ACT, ACTConfig
 from miccheck_models.act.fast_eval import FastConv, FoldedConv, WinogradConv, plan_for
+from miccheck_models.act.model import bfloat16_supported
 
 
 def _fixed_weights(model: ACT, seed: int = 0) -> ACT:
@@ -106,6 +107,43 @@ def test_folded_weights_follow_parameter_updates_and_train_mode():
     assert (after - before).abs().max() > 1e-3
     model.train()
     assert "_eval_plan" not in model.__dict__
+
+
+BF16 = pytest.mark.skipif(not bfloat16_supported("cpu"), reason="this CPU has no fast bfloat16 (AMX / AVX512-BF16)")
+
+
+@BF16
+@pytest.mark.parametrize("preset", ["paper", "small"])
+def test_bfloat16_backbone_is_close_to_the_float32_path_and_can_be_switched_back(preset):
+    """bfloat16 convolutions: the chunk within a few percent of its spread of the float32 one; back to
+    float32 the plan is rebuilt and equal to the plain path again."""
+    torch.manual_seed(5)
+    if preset == "paper":
+        config = ACTConfig.paper(image_size=(96, 128), n_image_keypoints=4, **NARROW)
+        model = _fixed_weights(ACT(config))
+    else:
+        config = ACTConfig.small()
+        model = ACT(config).eval()
+    batch = _batch(config)
+    fast32, plain, _ = _fast_and_plain(model, batch)
+    assert model.set_inference_precision("bfloat16") is model
+    fast16, plain16, _ = _fast_and_plain(model, batch)
+    assert fast16.dtype == torch.float32 and torch.equal(plain16, plain)  # training's path is untouched
+    spread = plain.std()
+    assert (fast16 - plain).abs().max() < 0.05 * spread and not torch.equal(fast16, fast32)
+    if preset == "paper":
+        plan = model.__dict__["_eval_plan"]
+        assert plan.resnet.stem.weight.dtype == torch.bfloat16
+        assert plan.resnet.layers[3][1][0].winograd is None  # Winograd is float32 only
+    model.set_inference_precision("float32")
+    again, _, _ = _fast_and_plain(model, batch)
+    torch.testing.assert_close(again, plain, rtol=1e-4, atol=1e-4)
+
+
+def test_unknown_inference_precision_is_refused():
+    model = ACT(ACTConfig.small(use_audio=False))
+    with pytest.raises(ValueError, match="float16"):
+        model.set_inference_precision("float16")
 
 
 def test_eval_mode_with_gradients_takes_the_plain_path():
