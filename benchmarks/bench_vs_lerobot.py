@@ -25,8 +25,10 @@ neighbouring runs) and reported as median with min-max. Issue 18's targets are p
   ratio's figure) and under the project's own torch. Beside these separate processes, a paired run:
   LeRobot's model and MicCheck's (eval path, audio off and on, and the plain path) in one process,
   called in turn for ``--paired-runs`` rounds, so that load changes hit all alike (per-round ratios; on
-  a shared machine this is the precise comparison). Targets: <= 0.67x LeRobot with audio off, audio on
-  adding <= 5%.
+  a shared machine this is the precise comparison). Where the CPU has fast bfloat16 (AMX / AVX512-BF16)
+  the paired run also times MicCheck with ``set_inference_precision("bfloat16")`` (its backbone in
+  bfloat16) and LeRobot under ``torch.autocast("cpu", bfloat16)``, the nearest LeRobot has. Targets:
+  <= 0.67x LeRobot with audio off, audio on adding <= 5%.
 * ACT training: optimiser steps/s of the same paper-preset model, from one batch in memory (no loader),
   ``--train-batch`` frames of ``--train-image`` (default 240x320 to keep the run short; 480x640 is the
   paper's), forward + loss + backward + grad clip + AdamW step, audio off, under LeRobot's torch.
@@ -178,9 +180,11 @@ def bench_latency(args, lerobot_py: str, threads: int) -> dict:
     out = {"threads": threads, "runs_per_process": args.latency_runs, "image": [480, 640], "batch": 1, "runs": recs}
     paired = [r for r in recs.pop("paired") if "error" not in r]
     out["paired"] = {"runs": paired, "rounds_per_process": args.paired_runs}
-    for key in ("ratio_miccheck", "ratio_miccheck_audio", "ratio_miccheck_plain", "audio_overhead"):
+    for key in ("ratio_miccheck", "ratio_miccheck_audio", "ratio_miccheck_plain", "audio_overhead",
+                "ratio_miccheck_bf16", "ratio_lerobot_autocast_bf16", "ratio_miccheck_bf16_vs_autocast"):
         for suffix in ("", "_cpu"):
-            out["paired"][key + suffix] = spread([r[key + suffix] for r in paired])
+            if all(key + suffix in r for r in paired) and paired:  # the bfloat16 keys: only where the CPU has it
+                out["paired"][key + suffix] = spread([r[key + suffix] for r in paired])
     for key, suffix in (("median_ms", ""), ("cpu_median_ms", "_cpu")):
         out["ms" + suffix] = {name: spread([r.get(key) for r in rs]) for name, rs in recs.items()}
         out["ratio_vs_lerobot" + suffix] = spread(ratios(recs["miccheck"], recs["lerobot"], key))
@@ -279,6 +283,10 @@ def summary(out: dict) -> None:
                   f"{fmt(pa['ratio_miccheck_plain' + suffix], 'x')}); target <= {TARGETS['latency_vs_lerobot']}x; "
                   f"audio on adds {fmt(pa['audio_overhead' + suffix])} paired, "
                   f"{fmt(la['audio_overhead' + suffix])} separate (target <= {TARGETS['audio_overhead']})")
+            if "ratio_miccheck_bf16" + suffix in pa:
+                print(f"    bfloat16 ({what}): MicCheck's bfloat16 backbone / LeRobot float32 "
+                      f"{fmt(pa['ratio_miccheck_bf16' + suffix], 'x')}; / LeRobot under bfloat16 autocast "
+                      f"{fmt(pa['ratio_miccheck_bf16_vs_autocast' + suffix], 'x')}")
     if "train" in out:
         tr = out["train"]
         for name, s in tr["steps_per_s"].items():

@@ -158,8 +158,15 @@ def latency_lerobot(args) -> dict:
     return _latency_record(_timed(lambda: policy.predict_action_chunk(batch), args.runs))
 
 
+def _bf16_cpu() -> bool:
+    """Whether this CPU runs bfloat16 convolutions fast (oneDNN with AMX / AVX512-BF16)."""
+    check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+    return bool(torch.backends.mkldnn.is_available() and check is not None and check())
+
+
 def latency_paired(args) -> dict:
-    """LeRobot's ACT and MicCheck's (eval path audio off and on, and the plain path) in one process under one
+    """LeRobot's ACT and MicCheck's (eval path audio off and on, and the plain path; where the CPU has fast
+    bfloat16 also MicCheck's bfloat16 backbone and LeRobot under bfloat16 autocast) in one process under one
     torch, called in turn ``--runs`` rounds (the order rotating each round) after one warm-up each: load
     changes hit all of them alike. Per-round ratios against LeRobot, wall and CPU."""
     policy, _ = lerobot_act()
@@ -175,6 +182,16 @@ def latency_paired(args) -> dict:
     batch_audio = {**batch, "observation.audio": torch.randn(1, 1, config_audio.audio_n_mels, 20)}
     calls = {"lerobot": lambda: policy.predict_action_chunk(le_batch), "miccheck": lambda: model(batch),
              "miccheck_audio": lambda: model_audio(batch_audio), "miccheck_plain": lambda: model.plain_forward(batch)}
+    if _bf16_cpu():  # each library's bfloat16: MicCheck's backbone precision, LeRobot's whole model under autocast
+        model_bf16, _ = miccheck_act(False)
+        model_bf16.load_state_dict(model.state_dict())
+        model_bf16.eval().set_inference_precision("bfloat16")
+
+        def lerobot_autocast():
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                return policy.predict_action_chunk(le_batch)
+
+        calls.update(miccheck_bf16=lambda: model_bf16(batch), lerobot_autocast_bf16=lerobot_autocast)
     names = list(calls)
     wall = {n: [] for n in names}
     cpu = {n: [] for n in names}
@@ -194,6 +211,9 @@ def latency_paired(args) -> dict:
             out[f"ratio_{n}{key}"] = statistics.median(a / b for a, b in zip(times[n], times["lerobot"]))
         out["audio_overhead" + key] = statistics.median(a / b - 1 for a, b in zip(times["miccheck_audio"],
                                                                                   times["miccheck"]))
+        if "miccheck_bf16" in times:  # bfloat16 against bfloat16
+            out["ratio_miccheck_bf16_vs_autocast" + key] = statistics.median(
+                a / b for a, b in zip(times["miccheck_bf16"], times["lerobot_autocast_bf16"]))
         out["median_ms" + key] = {n: statistics.median(v) for n, v in times.items()}
     return out
 
