@@ -25,9 +25,7 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
-from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.act_figures import add_ceiling  # noqa: E402
-from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.provenance import stamp, write_result  # noqa: E402
 from benchmarks.reproduce_act_preset import sim_version_tag, variant_tag  # noqa: E402
 from recorders.sim.sound_sorting import SIMULATOR_VERSION  # noqa: E402
 from miccheck_data.rollouts import wilson  # noqa: E402
@@ -158,18 +156,14 @@ def main(argv=None) -> int:
     name = (f"summary_act_{args.preset}{variant_tag(args.audio_window, args.audio_tokens)}"
             f"{sim_version_tag(SIMULATOR_VERSION)}_{arm_tag}"
             f"_scenes{'-'.join(map(str, seeds))}")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     summary = {
         "kind": KIND, "name": name, "preset": args.preset, "arm": args.arm, "simulator_version": SIMULATOR_VERSION,
         "audio_window_s": audio_setting(picked[0])[0], "audio_tokens": audio_setting(picked[0])[1],
         "demo_seeds": [r["demo_seed"] for r in picked], "demo_seeds_enough": len(picked) >= MIN_DEMO_SEEDS,
         "scene_seeds": seeds, "sources": [r["_file"] for r in picked], "chance": 0.5,
-        "command": " ".join(["python", "benchmarks/ablation_summary.py", *(argv if argv is not None else sys.argv[1:])]),
-        "commit": commit, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-        "load_average_before": load_before, **summarize(picked),
+        **stamp("benchmarks/ablation_summary.py", argv, load_before), **summarize(picked),
     }
-    path = args.results / f"{name}.json"
-    path.write_text(json.dumps(summary, indent=1, default=str) + "\n")
+    path = write_result(args.results, f"{name}.json", summary)
     for c, v in summary["conditions"].items():
         print(f"{c:<10s} mean {v['mean']:.2f} (sd {v['sd']:.2f}, {v['min']:.2f}-{v['max']:.2f} over "
               f"{len(picked)} demo seeds); pooled {v['success_rate']:.2f} [{v['ci95'][0]:.2f}, {v['ci95'][1]:.2f}]")

@@ -27,17 +27,15 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from benchmarks.provenance import MICCHECK, machine, run  # noqa: E402
+from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
 from miccheck_data.annotate import is_auto_contact  # noqa: E402
 from miccheck_data.contact_scores import score_take  # noqa: E402
 from miccheck_data.contacts import DETECTOR_VERSION, ContactParams  # noqa: E402
@@ -190,7 +188,6 @@ def main(argv=None) -> int:
     tune_seeds = [s for s in args.seeds if s in args.tune_seeds]
     result = {
         "kind": "contacts",
-        "command": "python benchmarks/bench_contacts.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "seeds": args.seeds, "tune_seeds": tune_seeds, "report_seeds": report_seeds,
         "takes_per_class": args.takes_per_class, "seconds": args.seconds, "onset_tolerance_s": TOL_S,
         "detector_version": DETECTOR_VERSION, "params": ContactParams().to_json(),
@@ -199,17 +196,13 @@ def main(argv=None) -> int:
         "report": summarise([r for s in report_seeds for r in per_seed[s]]) if report_seeds else {},
         "annotate_seconds": annotate_s,
     }
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    args.results.mkdir(parents=True, exist_ok=True)
-    out = args.results / f"contacts_materials_seeds{'-'.join(map(str, args.seeds))}_takes{args.takes_per_class}.json"
+    filename = f"contacts_materials_seeds{'-'.join(map(str, args.seeds))}_takes{args.takes_per_class}.json"
 
-    def write() -> None:
-        result.update(commit=commit, date=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                      machine=machine(), load_average_before=list(load_before),
-                      load_average_after=list(os.getloadavg()), commands=log)
-        out.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+    def write() -> Path:
+        result.update(**stamp("benchmarks/bench_contacts.py", argv, load_before), commands=log)
+        return write_result(args.results, filename, result)
 
-    write()  # the annotation scores stand even if the Mel-CNN part fails
+    out = write()  # the annotation scores stand even if the Mel-CNN part fails
     if args.melcnn_epochs and report_seeds:
         result["melcnn"] = {"dataset_seed": report_seeds[0], "epochs": args.melcnn_epochs,
                             **melcnn_auto_vs_true(args.work / f"materials_seed{report_seeds[0]}", args.work,

@@ -19,14 +19,12 @@ Writes ``benchmarks/results/listen_latency_pulse-null-sink_hop<hop>.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +34,7 @@ for p in (ROOT, ROOT / "tests" / "recorders"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.provenance import stamp, write_result  # noqa: E402
 from listen_helpers import SR, clip_with_onsets, locate, train_tiny_run, write_wav  # noqa: E402
 
 NS = 1_000_000_000
@@ -143,16 +141,10 @@ def main(argv=None) -> int:
     onsets = [o for c in clips for o in c["onsets"]]
     lat = [o["latency_ms"] for o in onsets if o["latency_ms"] is not None]
     target = classifier.window_s * 1000 + 50
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
     out = {
         "name": f"listen_latency_pulse-null-sink_hop{args.hop:g}", "kind": "listen_latency",
-        "command": "python benchmarks/bench_listen_latency.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-        "seeds": args.seeds, "commit": commit, "commit_dirty": dirty,
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-        "load_average_before": load_before, "load_average_after": os.getloadavg(),
-        "seconds": round(time.perf_counter() - t0, 1),
+        **stamp("benchmarks/bench_listen_latency.py", argv, load_before),
+        "seeds": args.seeds, "seconds": round(time.perf_counter() - t0, 1),
         "path": "paplay -> PulseAudio null sink virt_out -> monitor -> ALSA pulse plugin -> PortAudio (sounddevice, "
                 "480-sample blocks) -> StreamListener" + (" inside the recording session (--record)" if args.record else ""),
         "classifier": {k: v for k, v in classifier.describe().items() if k != "run"},
@@ -166,7 +158,7 @@ def main(argv=None) -> int:
         "clips": clips,
     }
     dest = args.out or ROOT / "benchmarks" / "results" / f"{out['name']}{'_record' if args.record else ''}.json"
-    dest.write_text(json.dumps(out, indent=1) + "\n")
+    write_result(dest.parent, dest.name, out)
     s = out["latency_ms"]
     print(f"{len(lat)}/{len(onsets)} onsets labelled; latency median {s and s['median']} ms "
           f"(95% CI {s and s['median_ci95_bootstrap']}, central 95% {s and s['central_95_percent_range']}); "

@@ -19,20 +19,17 @@ Run it alone: other busy processes on 2 cores slow it.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.provenance import stamp, write_result  # noqa: E402
 
 
 def _timed(fn) -> tuple[list, float, float]:
@@ -75,21 +72,13 @@ def main(argv=None) -> int:
                          "realtime_factor_cpu": round(sim_s / cpu, 2)}
         print(f"{name:<15s} {n} episodes, {sim_s:.1f} s simulated in {wall:.1f} s wall ({sim_s / wall:.1f}x real "
               f"time), {cpu:.1f} s CPU ({sim_s / cpu:.1f}x)")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
     result = {
         "name": "sim_rollout_speed", "kind": "sim_speed",
-        "command": " ".join(["python", "benchmarks/bench_sim_rollout.py", *(argv if argv is not None else sys.argv[1:])]),
-        "seeds": [args.seed, args.seed + 1], "simulator_version": SIMULATOR_VERSION, "commit": commit,
-        "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(), "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        **stamp("benchmarks/bench_sim_rollout.py", argv, load_before),
+        "seeds": [args.seed, args.seed + 1], "simulator_version": SIMULATOR_VERSION,
         "target_realtime_factor": 5.0, "figures": figures,
     }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / "sim_rollout_speed.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, "sim_rollout_speed.json", result)
     return 0
 
 

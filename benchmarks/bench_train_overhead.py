@@ -29,14 +29,11 @@ read the ratios, and the load average.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +44,7 @@ from miccheck_data.openmp import set_openmp_wait_policy  # noqa: E402
 
 set_openmp_wait_policy(None)  # as `miccheck train act`: torch's threads own the cores
 
-from benchmarks.provenance import machine  # noqa: E402
+from benchmarks.provenance import stamp, write_result  # noqa: E402
 
 
 def act_model_only(dataset, tc, steps: int) -> float:
@@ -248,24 +245,19 @@ def main(argv=None) -> int:
               f"max {f['ratio_max']:.3f}, {args.repeats} repeats); per CPU second {f['ratio_cpu_median']:.3f} "
               f"({f['ratio_cpu_min']:.3f}-{f['ratio_cpu_max']:.3f}); target >= 0.90")
     print(f"load average after: {load_after}")
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
     result = {
         "name": "train_overhead", "kind": "train_overhead",
+        **stamp("benchmarks/bench_train_overhead.py", argv, load_before),
+        # the command as run, with the OpenMP wait policy it ran under
         "command": " ".join([*([f"OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']}"] if "OMP_WAIT_POLICY" in os.environ else []),
                              "python", "benchmarks/bench_train_overhead.py", *(argv if argv is not None else sys.argv[1:])]),
         "seeds": {"act_demos": 0, "materials": 0, "training": 0}, "device": device,
         "act": {"preset": "sound-sorting", "episodes": args.act_episodes, "steps": args.act_steps},
         "melcnn": {"takes_per_class": args.takes_per_class, "epochs": args.melcnn_epochs},
-        "commit": commit, "commit_dirty": dirty, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(), "load_average_before": load_before, "load_average_after": load_after,
+        "load_average_after": load_after,  # when the measurements ended, before the summary was printed
         "target_ratio": 0.9, "figures": figures,
     }
-    args.results.mkdir(parents=True, exist_ok=True)
-    path = args.results / "train_overhead.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"results: {path}")
+    write_result(args.results, "train_overhead.json", result)
     return 0
 
 
