@@ -37,8 +37,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
-from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, placement_mm, synth_flags, train_flags,  # noqa: E402
-                                  variant_fields, variant_suffix)
+from benchmarks.sim_demos import (add_variant_arguments, audio_window, demo_suffix, placement_mm,  # noqa: E402
+                                  synth_flags, train_flags, variant_fields, variant_suffix)
 
 
 
@@ -97,6 +97,7 @@ def main(argv=None) -> int:
 
                 table["slides"] = slide_summary(out / "rollouts")
             table["train_seconds"] = train.get("seconds")
+            table["audio_window"] = audio_window(run_dir)
             tables[arm + (" (swapped audio)" if swap else "")] = table
     for name, table in tables.items():
         print(f"{name}: ACT preset {task}, {len(demos)} demos (seed {args.demo_seed}), scene seed {args.scene_seed}")

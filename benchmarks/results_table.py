@@ -330,6 +330,11 @@ def _sim_act_section(results: list[dict]) -> str:
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
             shift = r.get("image_shift_px")
             shown = arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
+            aw = t.get("audio_window")
+            if aw:
+                shown += f", audio {aw['seconds']:g} s in {aw['tokens']} tokens"
+            elif "audio" in arm and "audio_window" not in t:  # before the window was recorded: the preset's then
+                shown += ", audio 1 s in 5 tokens"
             rows.append(f"| `{r['name']}` | {r['task']} | {shown} | {_demos(r)} | {_placement(r)} | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {conds} | {_rate(o)} | {fails} | {pairs} | "
                         f"{t.get('train_seconds') or ''} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "

@@ -1,12 +1,13 @@
 """The demonstrations and training variants the simulated-task ACT benchmarks share (``bench_sim_act.py``,
 ``bench_pick_and_pour_act.py``): which demonstrations (``miccheck synth TASK``'s ``--paired-scenes`` and
-``--successes-only``) and which training variant (``--steps``, ``--image-shift``), each named in the folders and
+``--successes-only``) and which training variant (``--steps``, ``--image-shift``, ``--audio-window``,
+``--audio-tokens``), each named in the folders and
 the results file so that no two variants share a run."""
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_variant_arguments", "demo_suffix", "placement_mm", "synth_flags", "train_flags", "variant_suffix",
+__all__ = ["add_variant_arguments", "audio_window", "demo_suffix", "placement_mm", "synth_flags", "train_flags", "variant_suffix",
            "variant_fields"]
 
 
@@ -17,6 +18,8 @@ def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
                     help="only demonstrations that succeeded (miccheck synth --successes-only)")
     ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
     ap.add_argument("--image-shift", type=int, help="random image shift in pixels (default: the preset's)")
+    ap.add_argument("--audio-window", type=float, help="seconds of audio per frame (default: the preset's)")
+    ap.add_argument("--audio-tokens", type=int, help="tokens the audio window is split into (default: the preset's)")
 
 
 def demo_suffix(args) -> str:
@@ -30,19 +33,34 @@ def synth_flags(args) -> list[str]:
 
 def train_flags(args) -> list[str]:
     return ([] if args.steps is None else ["--steps", str(args.steps)]) + \
-        ([] if args.image_shift is None else ["--image-shift", str(args.image_shift)])
+        ([] if args.image_shift is None else ["--image-shift", str(args.image_shift)]) + \
+        ([] if args.audio_window is None else ["--audio-window", str(args.audio_window)]) + \
+        ([] if args.audio_tokens is None else ["--audio-tokens", str(args.audio_tokens)])
 
 
 def variant_suffix(args) -> str:
-    """The run folder's and the results file's variant: demonstrations, steps, image shift."""
+    """The run folder's and the results file's variant: demonstrations, steps, image shift, audio window."""
     return demo_suffix(args) + (f"_steps{args.steps}" if args.steps else "") + \
-        ("" if args.image_shift is None else f"_shift{args.image_shift}")
+        ("" if args.image_shift is None else f"_shift{args.image_shift}") + \
+        ("" if args.audio_window is None else f"_audio{args.audio_window:g}s") + \
+        ("" if args.audio_tokens is None else f"{args.audio_tokens}tok")
 
 
 def variant_fields(args) -> dict:
     """What the results file records of the variant."""
     return {"paired_scenes": bool(args.paired_scenes), "successes_only": bool(args.successes_only),
             "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset"}
+
+
+def audio_window(run_dir) -> dict | None:
+    """The audio window a trained run read (its ``config.json``): ``{"seconds", "tokens"}``; None without audio."""
+    import json
+    from pathlib import Path
+
+    act = json.loads((Path(run_dir) / "config.json").read_text()).get("act", {})
+    if not act.get("use_audio", True):
+        return None
+    return {"seconds": act.get("audio_window_s"), "tokens": act.get("n_audio_tokens")}
 
 
 def placement_mm(task: str) -> dict:
