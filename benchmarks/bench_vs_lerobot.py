@@ -13,8 +13,10 @@ neighbouring runs) and reported as median with min-max. Issue 18's targets are p
   the 50 Hz control rate), by ``LeRobotDataset`` (torchcodec, and pyav); batch 32, 2 workers, shuffled,
   100-step action chunks, images as float32 in [0, 1] on both sides (PolicyFrames' uint8 converted per
   batch in the main process), no audio. Beside them the JPEG-decode limit: the same JPEG frames decoded
-  and batched the same way, nothing else (as ``bench_views.py``). Targets: PolicyFrames >= 6x LeRobot,
-  >= 80% of the decode limit.
+  and batched the same way, nothing else (as ``bench_views.py``). Beside them, what ``miccheck train act``
+  reads from: ``InMemoryFrames`` over the same PolicyFrames view (every sample decoded once, its time
+  recorded, then shuffled batches gathered from memory). Targets: PolicyFrames >= 6x LeRobot, >= 80% of the
+  decode limit.
 * ACT chunk latency: paper preset (ResNet-18, dim 512, 4+1 layers, chunk 100), one 480x640 camera,
   6-D state, batch 1, random weights, eval mode under ``torch.no_grad``, at each of ``--latency-threads``
   intra-op thread counts, one warm-up then ``--latency-runs`` timed chunks (median per process, wall
@@ -150,6 +152,8 @@ def bench_loader(args, lerobot_py: str, ld_path: str, data: Path) -> dict:
     runs = {
         "miccheck": lambda: run_worker(sys.executable, ["loader-miccheck", str(src), *common], args.threads),
         "decode_limit": lambda: run_worker(sys.executable, ["loader-decode", str(src), *common], args.threads),
+        "miccheck_in_memory": lambda: run_worker(sys.executable, ["loader-miccheck-in-memory", str(src), *common],
+                                                 args.threads),
         "lerobot_torchcodec": lambda: run_worker(lerobot_py, ["loader-lerobot", str(exported), "--backend",
                                                               "torchcodec", *common], args.threads, le_env),
         "lerobot_pyav": lambda: run_worker(lerobot_py, ["loader-lerobot", str(exported), "--backend", "pyav",
@@ -163,6 +167,8 @@ def bench_loader(args, lerobot_py: str, ld_path: str, data: Path) -> dict:
             "ratio_vs_lerobot_best_backend": spread(ratios(recs["miccheck"], le, "samples_per_s")),
             "ratio_vs_lerobot_torchcodec": spread(ratios(recs["miccheck"], recs["lerobot_torchcodec"], "samples_per_s")),
             "ratio_vs_decode_limit": spread(ratios(recs["miccheck"], recs["decode_limit"], "samples_per_s")),
+            "ratio_in_memory_vs_lerobot_best_backend": spread(ratios(recs["miccheck_in_memory"], le, "samples_per_s")),
+            "in_memory_build_s": spread([r.get("build_s") for r in recs["miccheck_in_memory"]]),
             "episodes": args.episodes, "seconds": args.seconds, "batches": args.batches,
             "frames": {"miccheck_source": "JPEG q90 640x480 at 30 fps", "lerobot": "AV1 (export) at 50 fps"}}
 
@@ -271,6 +277,10 @@ def summary(out: dict) -> None:
               f"target >= {TARGETS['loader_vs_lerobot']}x")
         print(f"  PolicyFrames / JPEG-decode limit: {fmt(lo['ratio_vs_decode_limit'])} "
               f"target >= {TARGETS['loader_vs_decode']}")
+        if "ratio_in_memory_vs_lerobot_best_backend" in lo:
+            print(f"  as miccheck train act reads (InMemoryFrames, after its one decode pass of "
+                  f"{fmt(lo['in_memory_build_s'], ' s', 1)}) / LeRobotDataset: "
+                  f"{fmt(lo['ratio_in_memory_vs_lerobot_best_backend'], 'x')}")
     for la in out.get("latency", {}).values():
         t = la["threads"]
         for name, s in la["ms"].items():

@@ -486,6 +486,11 @@ def _vs_lerobot_section(results: list[dict]) -> str:
                         f"batch 32, 2 workers | {tail}")
             rows.append(f"| loader / JPEG-decode limit | {_med(f['miccheck'], 0)} | decode limit {_med(f['decode_limit'], 0)} | "
                         f"{_med(lo['ratio_vs_decode_limit'])} | >= 0.80 | same frames, same decoder | {tail}")
+            if "miccheck_in_memory" in f:
+                rows.append(f"| loader samples/s as `miccheck train act` reads (InMemoryFrames) | {_med(f['miccheck_in_memory'], 0)} "
+                            f"(after one decode pass of {_med(lo['in_memory_build_s'], 1)} s) | best backend {best:.0f} | "
+                            f"{_med(lo['ratio_in_memory_vs_lerobot_best_backend'], 2, 'x')} | >= 6x | decoded once, "
+                            f"batches gathered in memory | {tail}")
         for la in (r.get("latency") or {}).values():
             for suffix, what in (("", "wall"), ("_cpu", "CPU")):
                 ms, pa = la["ms" + suffix], la.get("paired", {})
@@ -500,6 +505,12 @@ def _vs_lerobot_section(results: list[dict]) -> str:
                                 f"{_med(pa['ratio_miccheck' + suffix], 2, 'x')} (audio adds "
                                 f"{_med(pa['audio_overhead' + suffix])}) | <= 0.67x, audio <= 0.05 | "
                                 f"{pa['rounds_per_process']} rounds per process | {tail}")
+                    if "ratio_miccheck_bf16" + suffix in pa:
+                        rows.append(f"| ACT chunk latency, {la['threads']} thread(s), {what}, bfloat16 (paired) | "
+                                    f"bfloat16 backbone {_med(pa['ratio_miccheck_bf16' + suffix], 2, 'x')} of LeRobot float32 | "
+                                    f"under bfloat16 autocast {_med(pa['ratio_lerobot_autocast_bf16' + suffix], 2, 'x')} of its float32 | "
+                                    f"{_med(pa['ratio_miccheck_bf16_vs_autocast' + suffix], 2, 'x')} (bfloat16 vs bfloat16) | "
+                                    f"<= 0.67x | `set_inference_precision('bfloat16')`, AMX CPU | {tail}")
         tr = r.get("train")
         if tr:
             f = tr["steps_per_s"]

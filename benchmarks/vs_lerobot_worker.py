@@ -44,7 +44,7 @@ def _rate(loader, batches: int, key: str, warmup: int = 8) -> float:
         while True:
             yield from loader
 
-    it = batches_forever()
+    it = loader if not hasattr(loader, "__len__") and hasattr(loader, "__next__") else batches_forever()
     for _ in range(warmup):
         next(it)
     n, t0 = 0, time.perf_counter()
@@ -69,6 +69,25 @@ def loader_miccheck(args) -> dict:
 
     pf = PolicyFrames(args.path, cameras=["front"], chunk_size=100, audio=None)
     return {"samples_per_s": _rate(_loader(pf), args.batches, "observation.images.front"), "samples": len(pf)}
+
+
+def loader_miccheck_in_memory(args) -> dict:
+    """What ``miccheck train act`` reads from (``InMemoryFrames``: every sample of the PolicyFrames view decoded
+    once, then shuffled batches gathered from memory). The decode pass (``build_s``) is timed apart; the rate
+    is the batches after it, as every epoch of a training but the first sees them."""
+    from miccheck_data.views import InMemoryFrames, PolicyFrames
+
+    pf = PolicyFrames(args.path, cameras=["front"], chunk_size=100, audio=None)
+    t0 = time.perf_counter()
+    frames = InMemoryFrames(pf, batch_size=32, num_workers=2, progress=False)
+    build_s = time.perf_counter() - t0
+    g = torch.Generator().manual_seed(0)
+
+    def batches():
+        while True:
+            yield from frames.batches(32, shuffle=True, generator=g)
+    return {"samples_per_s": _rate(batches(), args.batches, "observation.images.front"), "samples": len(pf),
+            "build_s": build_s, "build_samples_per_s": len(pf) / build_s}
 
 
 def loader_decode(args) -> dict:
@@ -272,7 +291,8 @@ def train_lerobot(args) -> dict:
 
 
 MODES = {"versions": versions, "loader-miccheck": loader_miccheck, "loader-decode": loader_decode,
-         "loader-lerobot": loader_lerobot, "latency-miccheck": latency_miccheck, "latency-lerobot": latency_lerobot,
+         "loader-lerobot": loader_lerobot, "loader-miccheck-in-memory": loader_miccheck_in_memory,
+         "latency-miccheck": latency_miccheck, "latency-lerobot": latency_lerobot,
          "latency-paired": latency_paired,
          "train-miccheck": train_miccheck, "train-lerobot": train_lerobot}
 
