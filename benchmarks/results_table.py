@@ -364,6 +364,25 @@ def _probe_listening_section(results: list[dict]) -> str:
     return "\n" + "\n".join(rows + [""])
 
 
+def _probe_rollouts_section(results: list[dict]) -> str:
+    """The offline probe of an audio arm's own recorded rollouts (``probe_rollout_listening.py``)."""
+    results = [r for r in results if r.get("kind") == "probe_rollouts"]
+    if not results:
+        return ""
+    rows = ["## When does the trained policy follow the audio? (offline, on its own closed-loop rollouts)", "",
+            "`python benchmarks/probe_rollout_listening.py RUN ROLLOUTS`: the two rollouts of a scene are identical "
+            "until their audio differs and the actions part; at steps counted from that parting, each episode's chunk "
+            "is predicted with its own and with its partner's audio, and a pair counts as moved when the joint (0: "
+            "shoulder pan, the bin) at the chunk's end moves by more than the threshold.", "",
+            "| result | run | pairs parted | moved / probed by steps from the parting | command | commit | date | load avg |",
+            "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        cells = ", ".join(f"{int(o):+d}: {v['moved']}/{v['probed']}" for o, v in r["probes"].items())
+        rows.append(f"| `{r['name']}` | `{Path(r['run']).name}` | {r['pairs_parted']} | {cells} | `{r['command']}` | "
+                    f"{r['commit'][:7]} | {r['date'][:10]} | {r['load_average_before'][0]:.1f} |")
+    return "\n" + "\n".join(rows + [""])
+
+
 def _train_overhead_section(results: list[dict]) -> str:
     """Trainer against model-only rate (``bench_train_overhead.py``)."""
     results = [r for r in results if r.get("kind") == "train_overhead"]
@@ -531,7 +550,7 @@ def render() -> str:
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
             + _listen_section(results) + _sim_speed_section(results) + _sim_experts_section(results)
-            + _pour_experts_section(results) + _pour_act_section(results) + _sim_act_section(results) + _probe_listening_section(results)
+            + _pour_experts_section(results) + _pour_act_section(results) + _sim_act_section(results) + _probe_listening_section(results) + _probe_rollouts_section(results)
             + _train_overhead_section(results)
             + _vs_lerobot_section(results))
 
