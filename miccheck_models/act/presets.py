@@ -160,19 +160,14 @@ SOUND_SORTING = dataclasses.replace(
 )
 
 # Simulated material sorting (recorders/sim/material_sorting): sound sorting's recipe, the paper's protocol of
-# 20 demonstrations, 10 per condition (film / paper), with 2 s of audio in ten 0.2 s tokens. The pad slides
-# for 1.2 s and the demonstrated carry starts 0.15-0.3 s after; with sound sorting's 1 s window, ACT's own
-# rollouts (scene seed 4000, demo seed 0) held the pad 0.5 s or more after the slide, and the chunk that
-# chose the bin was predicted from a window that no longer held the slide: its prediction followed the audio
-# while the slide was in view (probed on the recorded rollouts) and went to the film bin after (14/15 film,
-# 1/15 paper). Chosen on that scene seed; reported on others.
+# 20 demonstrations, 10 per condition (film / paper). The pad slides for 1.2 s and the bin-specific carry
+# starts 0.15-0.3 s after, so the 1 s window in five tokens still holds the slide when the policy chooses.
+# A 2 s window in ten tokens was tried on scene seed 4000 (demo seeds 0 and 1: 13/30 and 17/30 against 15/30
+# for demo seed 0 with 1 s) and not kept (benchmarks/results/act_material-sorting_*_audio2s10tok_*).
 MATERIAL_SORTING = dataclasses.replace(
     SOUND_SORTING,
     name="material-sorting",
-    summary="simulated material sorting (sound sorting's recipe, 2 s of audio in 10 tokens; 20 demonstrations, "
-            "10 film and 10 paper)",
-    audio_window_s=2.0,
-    audio_tokens=10,
+    summary="simulated material sorting (sound sorting's recipe; 20 demonstrations, 10 film and 10 paper)",
 )
 
 # The simulated unplugging task (recorders/sim/unplugging; the paper's protocol: 20 demonstrations, 10 per
