@@ -4,6 +4,7 @@ demonstrations, evaluated closed loop as recorded rollouts on unseen scenes, wit
     python benchmarks/bench_sim_act.py --task material-sorting|unplugging|sound-sorting|pick-and-pour
         [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 4000] [--episodes 15]
         [--only audio|vision] [--no-swap-control] [--steps N] [--image-shift PX] [--paired-scenes] [--successes-only]
+        [--audio-window S] [--audio-tokens N] [--temporal-ensemble COEFF]
 
 Every step is the command a user runs (each printed with its time):
 
@@ -54,6 +55,9 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=15, help="evaluation scenes per condition")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
+    ap.add_argument("--temporal-ensemble", type=float, metavar="COEFF",
+                    help="evaluate with ACT temporal ensembling (a chunk every step, averaged) instead of the preset's "
+                         "n_action_steps (named in the evaluation folder and the results file)")
     add_variant_arguments(ap)
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -85,11 +89,13 @@ def main(argv=None) -> int:
                  *flag, *train_flags(args), *resume], log)
         train = json.loads((run_dir / "train_result.json").read_text())
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
-            out = run_dir / (f"eval_{task}_seed{args.scene_seed}" + ("_swapped_audio" if swap else ""))
+            te = "" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"
+            out = run_dir / (f"eval_{task}_seed{args.scene_seed}{te}" + ("_swapped_audio" if swap else ""))
             if not (out / f"eval_{task.replace('-', '_')}.json").exists():
                 run([*MICCHECK, "eval", "act", str(run_dir), "--sim", task, "--episodes", str(args.episodes),
                      "--seed", str(args.scene_seed), "--out", str(out), "--no-video",
-                     *(["--swap-audio"] if swap else [])], log)
+                     *(["--swap-audio"] if swap else []),
+                     *([] if args.temporal_ensemble is None else ["--temporal-ensemble", str(args.temporal_ensemble)])], log)
             table = success_table(out / "rollouts")
             table.pop("details")
             if task == "material-sorting":  # did the policy make the sound it sorts by?
@@ -105,7 +111,9 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
     result = {
-        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}",
+        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}"
+                + ("" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"),
+        "temporal_ensemble_coeff": args.temporal_ensemble,
         "kind": "sim_act", "task": task, "preset": task, **stamp("benchmarks/bench_sim_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
         **variant_fields(args), "placement_mm": placement_mm(task),

@@ -330,6 +330,8 @@ def _sim_act_section(results: list[dict]) -> str:
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
             shift = r.get("image_shift_px")
             shown = arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
+            if r.get("temporal_ensemble_coeff") is not None:
+                shown += f", temporal ensembling {r['temporal_ensemble_coeff']:g}"
             aw = t.get("audio_window")
             if aw:
                 shown += f", audio {aw['seconds']:g} s in {aw['tokens']} tokens"
