@@ -2,7 +2,7 @@
 the same demonstrations, evaluated closed loop as recorded rollouts on unseen scenes.
 
     python benchmarks/bench_pick_and_pour_act.py [--work runs/pick-and-pour] [--demo-seed 0] [--demos 20]
-        [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--steps N]
+        [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--temporal-ensemble COEFF] [--steps N]
         [--image-shift PX] [--paired-scenes] [--successes-only]
 
 Every step is the command a user runs (each printed with its time):
@@ -48,6 +48,9 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=8, help="evaluation scenes per condition and scene set")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
+    ap.add_argument("--temporal-ensemble", type=float, metavar="COEFF",
+                    help="evaluate with ACT temporal ensembling instead of the preset's n_action_steps (named in the "
+                         "evaluation folders and the results file)")
     add_variant_arguments(ap)
     ap.add_argument("--max-seconds", type=float, help="rollout length limit (default: the rig's)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
@@ -78,11 +81,14 @@ def main(argv=None) -> int:
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             folders = []
             for s in args.scene_seeds:
-                out = run_dir / (f"eval_{TASK}_seed{s}" + ("_swapped_audio" if swap else ""))
+                te = "" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"
+                out = run_dir / (f"eval_{TASK}_seed{s}{te}" + ("_swapped_audio" if swap else ""))
                 if not (out / f"eval_{TASK.replace('-', '_')}.json").exists():
                     run([*MICCHECK, "eval", "act", str(run_dir), "--sim", TASK, "--episodes", str(args.episodes),
                          "--seed", str(s), "--out", str(out), "--no-video", *(["--swap-audio"] if swap else []),
-                         *(["--max-seconds", str(args.max_seconds)] if args.max_seconds else [])], log)
+                         *(["--max-seconds", str(args.max_seconds)] if args.max_seconds else []),
+                         *([] if args.temporal_ensemble is None else ["--temporal-ensemble", str(args.temporal_ensemble)])],
+                        log)
                 folders.append(out / "rollouts")
             name = arm + (" (swapped audio)" if swap else "")
             rows = [r for f in folders for r in rows_from_dataset(f)]
@@ -94,7 +100,9 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
     result = {
-        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}",
+        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}"
+                + ("" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"),
+        "temporal_ensemble_coeff": args.temporal_ensemble,
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
         **stamp("benchmarks/bench_pick_and_pour_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
