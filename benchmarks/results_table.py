@@ -466,7 +466,9 @@ def _pour_act_section(results: list[dict]) -> str:
                 return f"{t['conditions'][c]['max_closing_mm'].get('median', float('nan')):.2f}"
             o = t["overall"]
             slips = " / ".join(f"{o['slips'][p]['slips']} ({o['slips'][p]['drops']})" for p in ("lift", "carry", "tilt"))
-            rows.append(f"| `{r['name']}` | {arm} | {_demos(r)} | {_placement(r)} | "
+            shown = arm + ("" if r.get("temporal_ensemble_coeff") is None
+                           else f", temporal ensembling {r['temporal_ensemble_coeff']:g}")
+            rows.append(f"| `{r['name']}` | {shown} | {_demos(r)} | {_placement(r)} | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {cell(t['conditions']['soft'])} | "
                         f"{cell(t['conditions']['stiff'])} | {cell(o)} | {closing('soft')} / {closing('stiff')} | {slips} | "
                         f"{sum(o['crushes'].values())} | `{r['command']}` | {r['commit'][:7]} | {r['date'][:10]} | "
