@@ -2,8 +2,8 @@
 the same demonstrations, evaluated closed loop as recorded rollouts on unseen scenes.
 
     python benchmarks/bench_pick_and_pour_act.py [--work runs/pick-and-pour] [--demo-seed 0] [--demos 20]
-        [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--temporal-ensemble COEFF] [--steps N]
-        [--image-shift PX] [--paired-scenes] [--successes-only]
+        [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--steps N]
+        [--image-shift PX] [--paired-scenes] [--successes-only] [--temporal-ensemble COEFF]
 
 Every step is the command a user runs (each printed with its time):
 
@@ -33,8 +33,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
-from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, placement_mm, synth_flags, train_flags,  # noqa: E402
-                                  variant_fields, variant_suffix)
+from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, eval_flags, eval_suffix, placement_mm,  # noqa: E402
+                                  synth_flags, train_flags, variant_fields, variant_suffix)
 
 TASK = "pick-and-pour"
 
@@ -48,9 +48,6 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=8, help="evaluation scenes per condition and scene set")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
-    ap.add_argument("--temporal-ensemble", type=float, metavar="COEFF",
-                    help="evaluate with ACT temporal ensembling instead of the preset's n_action_steps (named in the "
-                         "evaluation folders and the results file)")
     add_variant_arguments(ap)
     ap.add_argument("--max-seconds", type=float, help="rollout length limit (default: the rig's)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
@@ -81,14 +78,12 @@ def main(argv=None) -> int:
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             folders = []
             for s in args.scene_seeds:
-                te = "" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"
-                out = run_dir / (f"eval_{TASK}_seed{s}{te}" + ("_swapped_audio" if swap else ""))
+                out = run_dir / (f"eval_{TASK}_seed{s}{eval_suffix(args)}" + ("_swapped_audio" if swap else ""))
                 if not (out / f"eval_{TASK.replace('-', '_')}.json").exists():
                     run([*MICCHECK, "eval", "act", str(run_dir), "--sim", TASK, "--episodes", str(args.episodes),
                          "--seed", str(s), "--out", str(out), "--no-video", *(["--swap-audio"] if swap else []),
                          *(["--max-seconds", str(args.max_seconds)] if args.max_seconds else []),
-                         *([] if args.temporal_ensemble is None else ["--temporal-ensemble", str(args.temporal_ensemble)])],
-                        log)
+                         *eval_flags(args)], log)
                 folders.append(out / "rollouts")
             name = arm + (" (swapped audio)" if swap else "")
             rows = [r for f in folders for r in rows_from_dataset(f)]
@@ -100,9 +95,7 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
     result = {
-        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}"
-                + ("" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"),
-        "temporal_ensemble_coeff": args.temporal_ensemble,
+        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}" + eval_suffix(args),
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
         **stamp("benchmarks/bench_pick_and_pour_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),

@@ -38,8 +38,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
-from benchmarks.sim_demos import (add_variant_arguments, audio_window, demo_suffix, placement_mm,  # noqa: E402
-                                  synth_flags, train_flags, variant_fields, variant_suffix)
+from benchmarks.sim_demos import (add_variant_arguments, audio_window, demo_suffix, eval_flags, eval_suffix,  # noqa: E402
+                                  placement_mm, synth_flags, train_flags, variant_fields, variant_suffix)
 
 
 
@@ -55,9 +55,6 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=15, help="evaluation scenes per condition")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
-    ap.add_argument("--temporal-ensemble", type=float, metavar="COEFF",
-                    help="evaluate with ACT temporal ensembling (a chunk every step, averaged) instead of the preset's "
-                         "n_action_steps (named in the evaluation folder and the results file)")
     add_variant_arguments(ap)
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -89,13 +86,12 @@ def main(argv=None) -> int:
                  *flag, *train_flags(args), *resume], log)
         train = json.loads((run_dir / "train_result.json").read_text())
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
-            te = "" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"
-            out = run_dir / (f"eval_{task}_seed{args.scene_seed}{te}" + ("_swapped_audio" if swap else ""))
+            out = run_dir / (f"eval_{task}_seed{args.scene_seed}{eval_suffix(args)}" + ("_swapped_audio" if swap else ""))
             if not (out / f"eval_{task.replace('-', '_')}.json").exists():
                 run([*MICCHECK, "eval", "act", str(run_dir), "--sim", task, "--episodes", str(args.episodes),
                      "--seed", str(args.scene_seed), "--out", str(out), "--no-video",
                      *(["--swap-audio"] if swap else []),
-                     *([] if args.temporal_ensemble is None else ["--temporal-ensemble", str(args.temporal_ensemble)])], log)
+                     *eval_flags(args)], log)
             table = success_table(out / "rollouts")
             table.pop("details")
             if task == "material-sorting":  # did the policy make the sound it sorts by?
@@ -111,9 +107,7 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
     result = {
-        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}"
-                + ("" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"),
-        "temporal_ensemble_coeff": args.temporal_ensemble,
+        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}" + eval_suffix(args),
         "kind": "sim_act", "task": task, "preset": task, **stamp("benchmarks/bench_sim_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
         **variant_fields(args), "placement_mm": placement_mm(task),

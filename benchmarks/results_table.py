@@ -286,6 +286,12 @@ def _placement(r: dict) -> str:
     return shown
 
 
+def _ensembling(r: dict) -> str:
+    """How an ACT result was evaluated when not as its preset says (``temporal_ensemble_coeff``)."""
+    coeff = r.get("temporal_ensemble_coeff")
+    return "" if coeff is None else f", temporal ensembling {coeff:g}"
+
+
 def _demos(r: dict) -> str:
     """Demonstrations: how many (how many succeeded), paired scenes, only successful ones."""
     flags = [f for f, on in (("paired scenes", r.get("paired_scenes")), ("successes only", r.get("successes_only"))) if on]
@@ -330,8 +336,7 @@ def _sim_act_section(results: list[dict]) -> str:
                      + (f", same bin {sp['same_bin']}" if "same_bin" in sp else ""))
             shift = r.get("image_shift_px")
             shown = arm + (f", image shift {shift} px" if isinstance(shift, int) else "")
-            if r.get("temporal_ensemble_coeff") is not None:
-                shown += f", temporal ensembling {r['temporal_ensemble_coeff']:g}"
+            shown += _ensembling(r)
             aw = t.get("audio_window")
             if aw:
                 shown += f", audio {aw['seconds']:g} s in {aw['tokens']} tokens"
@@ -466,8 +471,7 @@ def _pour_act_section(results: list[dict]) -> str:
                 return f"{t['conditions'][c]['max_closing_mm'].get('median', float('nan')):.2f}"
             o = t["overall"]
             slips = " / ".join(f"{o['slips'][p]['slips']} ({o['slips'][p]['drops']})" for p in ("lift", "carry", "tilt"))
-            shown = arm + ("" if r.get("temporal_ensemble_coeff") is None
-                           else f", temporal ensembling {r['temporal_ensemble_coeff']:g}")
+            shown = arm + _ensembling(r)
             rows.append(f"| `{r['name']}` | {shown} | {_demos(r)} | {_placement(r)} | "
                         f"{', '.join(map(str, r['scene_seeds']))} | {cell(t['conditions']['soft'])} | "
                         f"{cell(t['conditions']['stiff'])} | {cell(o)} | {closing('soft')} / {closing('stiff')} | {slips} | "

@@ -1,13 +1,13 @@
 """The demonstrations and training variants the simulated-task ACT benchmarks share (``bench_sim_act.py``,
 ``bench_pick_and_pour_act.py``): which demonstrations (``miccheck synth TASK``'s ``--paired-scenes`` and
 ``--successes-only``) and which training variant (``--steps``, ``--image-shift``, ``--audio-window``,
-``--audio-tokens``), each named in the folders and
+``--audio-tokens``) and evaluation variant (``--temporal-ensemble``), each named in the folders and
 the results file so that no two variants share a run."""
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_variant_arguments", "audio_window", "demo_suffix", "placement_mm", "synth_flags", "train_flags", "variant_suffix",
+__all__ = ["add_variant_arguments", "audio_window", "demo_suffix", "eval_flags", "eval_suffix", "placement_mm", "synth_flags", "train_flags", "variant_suffix",
            "variant_fields"]
 
 
@@ -20,6 +20,9 @@ def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--image-shift", type=int, help="random image shift in pixels (default: the preset's)")
     ap.add_argument("--audio-window", type=float, help="seconds of audio per frame (default: the preset's)")
     ap.add_argument("--audio-tokens", type=int, help="tokens the audio window is split into (default: the preset's)")
+    ap.add_argument("--temporal-ensemble", type=float, metavar="COEFF",
+                    help="evaluate with ACT temporal ensembling (a chunk every step, averaged) instead of the preset's "
+                         "n_action_steps (named in the evaluation folders and the results file)")
 
 
 def demo_suffix(args) -> str:
@@ -46,10 +49,21 @@ def variant_suffix(args) -> str:
         ("" if args.audio_tokens is None else f"{args.audio_tokens}tok")
 
 
+def eval_suffix(args) -> str:
+    """The evaluation folders' and the results file's evaluation variant: ``_te<COEFF>`` or nothing."""
+    return "" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"
+
+
+def eval_flags(args) -> list[str]:
+    """``miccheck eval act`` flags of the evaluation variant."""
+    return [] if args.temporal_ensemble is None else ["--temporal-ensemble", str(args.temporal_ensemble)]
+
+
 def variant_fields(args) -> dict:
     """What the results file records of the variant."""
     return {"paired_scenes": bool(args.paired_scenes), "successes_only": bool(args.successes_only),
-            "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset"}
+            "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset",
+            "temporal_ensemble_coeff": args.temporal_ensemble}
 
 
 def audio_window(run_dir) -> dict | None:

@@ -44,7 +44,7 @@ def _rate(loader, batches: int, key: str, warmup: int = 8) -> float:
         while True:
             yield from loader
 
-    it = loader if not hasattr(loader, "__len__") and hasattr(loader, "__next__") else batches_forever()
+    it = batches_forever()
     for _ in range(warmup):
         next(it)
     n, t0 = 0, time.perf_counter()

@@ -45,6 +45,17 @@ def check_stats(stats: Mapping[str, Mapping[str, Any]], config: ACTConfig) -> di
     return out
 
 
+def broadcast_stats(feature: str, mean, std, x: Tensor) -> tuple[Tensor, Tensor]:
+    """``mean`` and ``std`` of ``feature`` (tensors or arrays, (size,)) on ``x``'s device and dtype, shaped to
+    broadcast against it: per dimension for state and action, per Mel bin ((n_mels, 1) against
+    (..., n_mels, frames)) for audio."""
+    mean = torch.as_tensor(mean).to(x.device, x.dtype)
+    std = torch.as_tensor(std).to(x.device, x.dtype)
+    if feature == AUDIO:
+        mean, std = mean[:, None], std[:, None]
+    return mean, std
+
+
 class ACTNormalizer(nn.Module):
     """Normalises a batch's state, action and audio; un-normalises predicted actions.
 
@@ -61,11 +72,8 @@ class ACTNormalizer(nn.Module):
                 self.register_buffer(f"{_BUFFERS[feature]}_{name}", torch.from_numpy(value.copy()))
 
     def _mean_std(self, feature: str, x: Tensor) -> tuple[Tensor, Tensor]:
-        mean = getattr(self, f"{_BUFFERS[feature]}_mean").to(x.device, x.dtype)
-        std = getattr(self, f"{_BUFFERS[feature]}_std").to(x.device, x.dtype)
-        if feature == AUDIO:  # per Mel bin: (n_mels, 1) against (..., n_mels, frames)
-            mean, std = mean[:, None], std[:, None]
-        return mean, std
+        return broadcast_stats(feature, getattr(self, f"{_BUFFERS[feature]}_mean"),
+                               getattr(self, f"{_BUFFERS[feature]}_std"), x)
 
     def normalize(self, feature: str, x: Tensor) -> Tensor:
         mean, std = self._mean_std(feature, x)

@@ -29,7 +29,7 @@ from torch import Tensor
 
 from .config import ACTConfig
 from .model import ACT
-from .normalize import ACTION, AUDIO, STATE, STD_EPS, ACTNormalizer
+from .normalize import ACTION, AUDIO, STATE, STD_EPS, ACTNormalizer, broadcast_stats
 
 FORMAT = "miccheck-act-policy/2"
 NORMALIZED_FEATURES = (STATE, ACTION, AUDIO)
@@ -43,10 +43,7 @@ def normalize_batch(batch: dict[str, Tensor], stats: Mapping[str, Mapping[str, A
     for feature in NORMALIZED_FEATURES:
         if feature in out and feature in stats:
             x = out[feature].float()
-            mean = torch.as_tensor(np.asarray(stats[feature]["mean"]), dtype=x.dtype, device=x.device)
-            std = torch.as_tensor(np.asarray(stats[feature]["std"]), dtype=x.dtype, device=x.device)
-            if feature == AUDIO:
-                mean, std = mean[:, None], std[:, None]
+            mean, std = broadcast_stats(feature, np.asarray(stats[feature]["mean"]), np.asarray(stats[feature]["std"]), x)
             out[feature] = (x - mean) / (std + STD_EPS)
     return out
 
