@@ -33,8 +33,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
-from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, eval_flags, eval_suffix, placement_mm,  # noqa: E402
-                                  synth_flags, train_flags, variant_fields, variant_suffix)
+from benchmarks.sim_demos import (add_variant_arguments, demo_suffix, eval_flags, eval_suffix, one_evaluation,  # noqa: E402
+                                  placement_mm, run_evaluation, synth_flags, train_flags, variant_fields,
+                                  variant_suffix)
 
 TASK = "pick-and-pour"
 
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
     demos = Dataset.open(data).entries
     variant = variant_suffix(args)
     arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
-    tables, rollouts = {}, {}
+    tables, rollouts, evaluations = {}, {}, {}
     for arm, (key, flag) in arms.items():
         if args.only and args.only != key:
             continue
@@ -75,10 +76,11 @@ def main(argv=None) -> int:
         if not (run_dir / "train_result.json").exists():
             run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", TASK,
                  *flag, *train_flags(args)], log)
+        evaluation = evaluations[arm] = run_evaluation(args, run_dir)
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             folders = []
             for s in args.scene_seeds:
-                out = run_dir / (f"eval_{TASK}_seed{s}{eval_suffix(args)}" + ("_swapped_audio" if swap else ""))
+                out = run_dir / (f"eval_{TASK}_seed{s}{eval_suffix(evaluation)}" + ("_swapped_audio" if swap else ""))
                 if not (out / f"eval_{TASK.replace('-', '_')}.json").exists():
                     run([*MICCHECK, "eval", "act", str(run_dir), "--sim", TASK, "--episodes", str(args.episodes),
                          "--seed", str(s), "--out", str(out), "--no-video", *(["--swap-audio"] if swap else []),
@@ -94,12 +96,13 @@ def main(argv=None) -> int:
                                  f"{args.scene_seeds} x {args.episodes} per condition", table))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
+    evaluation = one_evaluation(evaluations)
     result = {
-        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}" + eval_suffix(args),
+        "name": f"act_{TASK}_demos{args.demo_seed}{variant}_scenes{'-'.join(map(str, args.scene_seeds))}" + eval_suffix(evaluation),
         "kind": "pick_and_pour_act", "task": TASK, "preset": TASK,
         **stamp("benchmarks/bench_pick_and_pour_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
-        **variant_fields(args), "placement_mm": placement_mm(TASK),
+        **variant_fields(args), **evaluation, "placement_mm": placement_mm(TASK),
         "scene_seeds": args.scene_seeds, "episodes_per_condition": args.episodes,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {TASK} (RecordingSession)",
         "seconds": round(elapsed, 1), "commands": log, "arms": tables, "rollouts": rollouts,

@@ -39,7 +39,8 @@ if str(ROOT) not in sys.path:
 
 from benchmarks.provenance import MICCHECK, run, stamp, write_result  # noqa: E402
 from benchmarks.sim_demos import (add_variant_arguments, audio_window, demo_suffix, eval_flags, eval_suffix,  # noqa: E402
-                                  placement_mm, synth_flags, train_flags, variant_fields, variant_suffix)
+                                  one_evaluation, placement_mm, run_evaluation, synth_flags, train_flags,
+                                  variant_fields, variant_suffix)
 
 
 
@@ -75,7 +76,7 @@ def main(argv=None) -> int:
     demos = Dataset.open(data).entries
     variant = variant_suffix(args)
     arms = {"vision+audio": ("audio", []), "vision": ("vision", ["--no-audio"])}
-    tables = {}
+    tables, evaluations = {}, {}
     for arm, (key, flag) in arms.items():
         if args.only and args.only != key:
             continue
@@ -85,8 +86,9 @@ def main(argv=None) -> int:
             run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", task,
                  *flag, *train_flags(args), *resume], log)
         train = json.loads((run_dir / "train_result.json").read_text())
+        evaluation = evaluations[arm] = run_evaluation(args, run_dir)
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
-            out = run_dir / (f"eval_{task}_seed{args.scene_seed}{eval_suffix(args)}" + ("_swapped_audio" if swap else ""))
+            out = run_dir / (f"eval_{task}_seed{args.scene_seed}{eval_suffix(evaluation)}" + ("_swapped_audio" if swap else ""))
             if not (out / f"eval_{task.replace('-', '_')}.json").exists():
                 run([*MICCHECK, "eval", "act", str(run_dir), "--sim", task, "--episodes", str(args.episodes),
                      "--seed", str(args.scene_seed), "--out", str(out), "--no-video",
@@ -106,11 +108,12 @@ def main(argv=None) -> int:
         print(format_table(table))
     elapsed = time.perf_counter() - t0
     print(f"took {elapsed:.0f} s")
+    evaluation = one_evaluation(evaluations)
     result = {
-        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}" + eval_suffix(args),
+        "name": f"act_{task}_demos{args.demo_seed}{variant}_scene{args.scene_seed}" + eval_suffix(evaluation),
         "kind": "sim_act", "task": task, "preset": task, **stamp("benchmarks/bench_sim_act.py", argv, load_before),
         "demo_seed": args.demo_seed, "demos": len(demos), "demo_successes": sum(bool(e.get("success")) for e in demos),
-        **variant_fields(args), "placement_mm": placement_mm(task),
+        **variant_fields(args), **evaluation, "placement_mm": placement_mm(task),
         "scene_seeds": [args.scene_seed], "episodes_per_condition": args.episodes,
         "evaluation": f"recorded rollouts: miccheck eval act -> miccheck rollout --sim {task} (RecordingSession)",
         "threads": os.environ.get("OMP_NUM_THREADS", "torch default"),

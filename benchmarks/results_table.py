@@ -287,7 +287,8 @@ def _placement(r: dict) -> str:
 
 
 def _ensembling(r: dict) -> str:
-    """How an ACT result was evaluated when not as its preset says (``temporal_ensemble_coeff``)."""
+    """", temporal ensembling C" for an ACT result evaluated so (``temporal_ensemble_coeff``: the preset's or
+    ``--temporal-ensemble``'s), else nothing (chunks executed as the preset says)."""
     coeff = r.get("temporal_ensemble_coeff")
     return "" if coeff is None else f", temporal ensembling {coeff:g}"
 

@@ -6,9 +6,11 @@ the results file so that no two variants share a run."""
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
-__all__ = ["add_variant_arguments", "audio_window", "demo_suffix", "eval_flags", "eval_suffix", "placement_mm", "synth_flags", "train_flags", "variant_suffix",
-           "variant_fields"]
+__all__ = ["add_variant_arguments", "audio_window", "demo_suffix", "eval_flags", "eval_suffix", "placement_mm",
+           "one_evaluation", "run_evaluation", "synth_flags", "train_flags", "variant_suffix", "variant_fields"]
 
 
 def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
@@ -21,8 +23,8 @@ def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--audio-window", type=float, help="seconds of audio per frame (default: the preset's)")
     ap.add_argument("--audio-tokens", type=int, help="tokens the audio window is split into (default: the preset's)")
     ap.add_argument("--temporal-ensemble", type=float, metavar="COEFF",
-                    help="evaluate with ACT temporal ensembling (a chunk every step, averaged) instead of the preset's "
-                         "n_action_steps (named in the evaluation folders and the results file)")
+                    help="evaluate with ACT temporal ensembling (a chunk every step, averaged) with this coefficient "
+                         "instead of as the run's preset says (named in the evaluation folders and the results file)")
 
 
 def demo_suffix(args) -> str:
@@ -49,28 +51,44 @@ def variant_suffix(args) -> str:
         ("" if args.audio_tokens is None else f"{args.audio_tokens}tok")
 
 
-def eval_suffix(args) -> str:
-    """The evaluation folders' and the results file's evaluation variant: ``_te<COEFF>`` or nothing."""
-    return "" if args.temporal_ensemble is None else f"_te{args.temporal_ensemble:g}"
+def run_evaluation(args, run_dir) -> dict:
+    """How a trained run is evaluated closed loop: ``--temporal-ensemble`` when given, else as the run's preset
+    says (its ``config.json``, written at training). ``{"temporal_ensemble_coeff", "n_action_steps"}``."""
+    if args.temporal_ensemble is not None:
+        return {"temporal_ensemble_coeff": float(args.temporal_ensemble), "n_action_steps": 1}
+    act = json.loads((Path(run_dir) / "config.json").read_text())["act"]
+    return {"temporal_ensemble_coeff": act.get("temporal_ensemble_coeff"), "n_action_steps": act["n_action_steps"]}
+
+
+def eval_suffix(evaluation: dict) -> str:
+    """The evaluation folders' and the results file's name for ``evaluation`` (``run_evaluation``):
+    ``_te<COEFF>`` under temporal ensembling, else nothing (actions executed per chunk as the preset says)."""
+    coeff = evaluation.get("temporal_ensemble_coeff")
+    return "" if coeff is None else f"_te{coeff:g}"
+
+
+def one_evaluation(evaluations: dict) -> dict:
+    """The one evaluation every arm of a results file ran (``{arm: run_evaluation(...)}``); ``SystemExit``
+    naming them when the arms were trained under presets that evaluate differently."""
+    distinct = {json.dumps(e, sort_keys=True) for e in evaluations.values()}
+    if len(distinct) > 1:
+        raise SystemExit(f"miccheck: error: arms: evaluated differently ({evaluations}); retrain one or pass --only")
+    return next(iter(evaluations.values()), {"temporal_ensemble_coeff": None, "n_action_steps": None})
 
 
 def eval_flags(args) -> list[str]:
-    """``miccheck eval act`` flags of the evaluation variant."""
+    """``miccheck eval act`` flags of the evaluation variant (none: as the run's preset says)."""
     return [] if args.temporal_ensemble is None else ["--temporal-ensemble", str(args.temporal_ensemble)]
 
 
 def variant_fields(args) -> dict:
     """What the results file records of the variant."""
     return {"paired_scenes": bool(args.paired_scenes), "successes_only": bool(args.successes_only),
-            "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset",
-            "temporal_ensemble_coeff": args.temporal_ensemble}
+            "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset"}
 
 
 def audio_window(run_dir) -> dict | None:
     """The audio window a trained run read (its ``config.json``): ``{"seconds", "tokens"}``; None without audio."""
-    import json
-    from pathlib import Path
-
     act = json.loads((Path(run_dir) / "config.json").read_text()).get("act", {})
     if not act.get("use_audio", True):
         return None

@@ -11,8 +11,9 @@ and the recording's audio rate.
     small          a CPU-sized ACT for tests and demos
     sound-sorting  the reported simulated sound-sorting table: small with a longer audio window in
                    several tokens, motion oversampling, more steps and part of each chunk executed
-    unplugging     the simulated unplugging task: sound-sorting's recipe with 10 actions executed per chunk
-    pick-and-pour  simulated pick-and-pour: sound-sorting's view, 0.2 s of each chunk executed
+    material-sorting  simulated material sorting: sound-sorting's recipe run with temporal ensembling
+    unplugging     the simulated unplugging task: sound-sorting's recipe run with temporal ensembling
+    pick-and-pour  simulated pick-and-pour: sound-sorting's view, uniform frames, temporal ensembling
 
 ``miccheck train act --preset NAME``, ``python -m miccheck_models.act.train`` (torchrun) and
 ``benchmarks/bench_act_ablation.py`` all resolve a preset through ``ACTTrainConfig.from_preset``; the
@@ -160,37 +161,47 @@ SOUND_SORTING = dataclasses.replace(
 )
 
 # Simulated material sorting (recorders/sim/material_sorting): sound sorting's recipe, the paper's protocol of
-# 20 demonstrations, 10 per condition (film / paper). The pad slides for 1.2 s and the bin-specific carry
-# starts 0.15-0.3 s after, so the 1 s window in five tokens still holds the slide when the policy chooses.
-# A 2 s window in ten tokens was tried on scene seed 4000 (demo seeds 0 and 1: 13/30 and 17/30 against 15/30
-# for demo seed 0 with 1 s) and not kept (benchmarks/results/act_material-sorting_*_audio2s10tok_*).
+# 20 demonstrations, 10 per condition (film / paper), run with ACT's temporal ensembling (0.01: a chunk
+# every step, averaged). Executing 40 actions of each chunk, the chunk that carries the pad to its bin was
+# predicted after the slide had left the audio window (benchmarks/probe_rollout_listening.py); on scene
+# seed 4000 (demo seed 0, 1 s window) temporal ensembling sorted 23/30 where 40 actions per chunk sorted
+# 15/30 (benchmarks/results/act_material-sorting_demos0_*_scene4000*).
 MATERIAL_SORTING = dataclasses.replace(
     SOUND_SORTING,
     name="material-sorting",
-    summary="simulated material sorting (sound sorting's recipe; 20 demonstrations, 10 film and 10 paper)",
+    summary="simulated material sorting (sound sorting's recipe, temporal ensembling; 20 demonstrations, 10 film "
+            "and 10 paper)",
+    n_action_steps=1,
+    temporal_ensemble_coeff=0.01,
 )
 
 # The simulated unplugging task (recorders/sim/unplugging; the paper's protocol: 20 demonstrations, 10 per
-# condition): sound-sorting's recipe, but a fifth of each chunk executed (0.2 s at 50 Hz): after the release
-# click a policy has 0.83 s (2.5 mm at the demonstrated 3 mm/s) to stop pulling before it yanks, and a whole
-# 0.8 s chunk run open loop would use it all. The 1 s audio window keeps the click in view while it stops.
+# condition): sound-sorting's recipe run with temporal ensembling (0.01). After the release click a policy
+# has 0.83 s (2.5 mm at the demonstrated 3 mm/s) to stop pulling before it yanks; the 1 s audio window keeps
+# the click in view while it stops. Chosen on scene seed 4000 (demo seed 0): vision+audio 15/30 with
+# temporal ensembling, 11/30 executing 10 actions of each chunk (vision only 8/30 and 10/30)
+# (benchmarks/results/act_unplugging_demos0_*_scene4000*).
 UNPLUGGING = dataclasses.replace(
     SOUND_SORTING,
     name="unplugging",
-    summary="the simulated unplugging task (sound-sorting's recipe, 10 actions executed per chunk)",
-    n_action_steps=10,
+    summary="the simulated unplugging task (sound-sorting's recipe, temporal ensembling)",
+    n_action_steps=1,
+    temporal_ensemble_coeff=0.01,
 )
 
 # Simulated pick-and-pour (recorders/sim/pick_and_pour; the paper's protocol: 20 demonstrations, 10 soft and
-# 10 stiff caps): sound-sorting's view, but short execution horizons (0.2 s), since the policy has to stop
-# closing when the press noise says the grip is firm, within a 0.3-0.6 s window; frames sampled uniformly
-# (the closing is slow, the motion oversampling would draw it rarely). Not yet measured.
+# 10 stiff caps): sound-sorting's view, frames sampled uniformly (the closing is slow, the motion
+# oversampling would draw it rarely), run with temporal ensembling (0.01), since the policy has to stop
+# closing when the press noise says the grip is firm, within a 0.3-0.6 s window. Chosen on scene seeds
+# 4000-4001 (demo seed 0): vision+audio 13/32 with temporal ensembling, 0/32 executing 10 actions of each
+# chunk (vision only 7/32 and 0/32) (benchmarks/results/act_pick-and-pour_demos0_*_scenes4000-4001*).
 PICK_AND_POUR = dataclasses.replace(
     SOUND_SORTING,
     name="pick-and-pour",
-    summary="simulated pick-and-pour (sound-sorting's view, 0.2 s of each chunk executed, uniform frames)",
+    summary="simulated pick-and-pour (sound-sorting's view, uniform frames, temporal ensembling)",
     oversample_motion=0.0,
-    n_action_steps=10,
+    n_action_steps=1,
+    temporal_ensemble_coeff=0.01,
 )
 
 PRESETS: dict[str, ACTPreset] = {p.name: p for p in (PAPER, SMALL, SOUND_SORTING, MATERIAL_SORTING, UNPLUGGING, PICK_AND_POUR)}
