@@ -10,7 +10,7 @@ import argparse
 import math
 from typing import Callable
 
-__all__ = ["positive", "non_negative", "fraction", "int_list"]
+__all__ = ["finite", "positive", "non_negative", "fraction", "int_list"]
 
 
 def _number(kind: Callable, text: str):
@@ -21,6 +21,15 @@ def _number(kind: Callable, text: str):
     if isinstance(value, float) and not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
     return value
+
+
+def finite(kind: Callable = float) -> Callable[[str], float]:
+    """A type that accepts any finite number (negative too)."""
+    def parse(text: str):
+        return _number(kind, text)
+
+    parse.__name__ = f"finite {kind.__name__}"
+    return parse
 
 
 def positive(kind: Callable = float) -> Callable[[str], float]:

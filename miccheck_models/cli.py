@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from miccheck_data.cli_types import fraction, int_list, non_negative, positive
+from miccheck_data.cli_types import finite, fraction, int_list, non_negative, positive
 
 DEVICE_HELP = "where the model runs: cpu, cuda or cuda:N (default: cuda when present, else cpu)"
 
@@ -253,8 +253,9 @@ def register(sub) -> None:
     a.add_argument("--out", type=Path, help="results folder (default: RUN/eval_seed<SEED>)")
     a.add_argument("--n-action-steps", type=positive(int), default=None,
                    help="actions executed from each chunk before predicting again (default: the run's, set by its preset)")
-    a.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
-                   help="ACT temporal ensembling (e.g. 0.01): predict every step and average (default: the run's)")
+    a.add_argument("--temporal-ensemble", type=finite(float), default=None, metavar="COEFF",
+                   help="ACT temporal ensembling (e.g. 0.01; below 0 the newest chunks weigh most): predict every "
+                        "step and average (default: the run's)")
     a.add_argument("--max-seconds", type=positive(float), default=None,
                    help="episode length limit (default: the rig's, 15 s)")
     a.add_argument("--no-video", action="store_true", help="no frame strip and video of each condition's first rollout")

@@ -30,7 +30,7 @@ POLICY_GROUP = "miccheck.policies"
 
 def register(sub) -> None:
     """Add ``rollout`` to the ``miccheck`` parser."""
-    from miccheck_data.cli_types import non_negative, positive
+    from miccheck_data.cli_types import finite, non_negative, positive
 
     p = sub.add_parser("rollout", help="run a trained policy on the follower arm or a simulated rig and record it",
                        description="Record rollouts of the policy in RUN into the dataset folder OUT (created if "
@@ -47,8 +47,9 @@ def register(sub) -> None:
     p.add_argument("--condition", default="", help="label stored with each rollout (arm and stand-ins)")
     p.add_argument("--n-action-steps", type=positive(int), default=None,
                    help="actions executed from each chunk before predicting again (default: the run's)")
-    p.add_argument("--temporal-ensemble", type=non_negative(float), default=None, metavar="COEFF",
-                   help="ACT temporal ensembling (e.g. 0.01) instead of executing whole chunks")
+    p.add_argument("--temporal-ensemble", type=finite(float), default=None, metavar="COEFF",
+                   help="ACT temporal ensembling (e.g. 0.01; below 0 the newest chunks weigh most) instead of "
+                        "executing whole chunks")
     p.add_argument("--config", help="hardware rig JSON (as for `miccheck record --config`); its leader arm is not used")
     p.add_argument("--mic-name", default=None, help="microphone the policy listens to (default: the rig's first)")
     p.add_argument("--camera-map", action="append", default=[], metavar="POLICY=RIG",

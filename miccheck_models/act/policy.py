@@ -58,7 +58,8 @@ class TemporalEnsembler:
 
     A chunk predicted ``age`` steps ago covers the current step while age < chunk_size. Live chunks are
     ordered oldest first and weighted w_i = exp(-coeff * i), so the oldest prediction weighs most for
-    coeff > 0 (same weighting as LeRobot's ACTTemporalEnsembler).
+    coeff > 0 (same weighting as LeRobot's ACTTemporalEnsembler), all alike for 0 and the newest most for
+    coeff < 0 (the far ends of old chunks, which hedge over what may come, weigh least).
     """
 
     def __init__(self, coeff: float, chunk_size: int):

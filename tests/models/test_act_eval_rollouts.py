@@ -117,3 +117,13 @@ def test_swap_audio_needs_the_sound_sorting_rig(run, tmp_path):
     out = subprocess.run([*CLI, "rollout", str(run), str(tmp_path / "ro"), "--sim", "--swap-audio"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and "--swap-audio: only with --sim TASK" in out.stderr, out.stderr
+
+
+def test_the_ensembling_coefficient_may_be_negative_but_not_nan():
+    from miccheck_data.cli import build_parser
+
+    args = build_parser().parse_args(["eval", "act", "run", "--temporal-ensemble", "-0.05"])
+    assert args.temporal_ensemble == -0.05
+    assert build_parser().parse_args(["rollout", "run", "out", "--temporal-ensemble", "-0.1"]).temporal_ensemble == -0.1
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["eval", "act", "run", "--temporal-ensemble", "nan"])

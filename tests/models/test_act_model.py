@@ -286,6 +286,14 @@ def test_temporal_ensembler_favours_oldest_prediction():
     assert out[0] == pytest.approx(2.0, abs=1e-6)
 
 
+def test_temporal_ensembler_with_a_negative_coefficient_favours_the_newest_prediction():
+    ens = TemporalEnsembler(coeff=-20.0, chunk_size=3)
+    ens.update(np.array([[1.0], [2.0], [3.0]]))
+    out = ens.update(np.array([[100.0], [200.0], [300.0]]))
+    assert out[0] == pytest.approx(100.0, abs=1e-6)
+    assert TemporalEnsembler(coeff=0.0, chunk_size=3).update(np.array([[4.0], [5.0], [6.0]]))[0] == 4.0
+
+
 # --- persistence and config ---------------------------------------------------------------------------
 
 
