@@ -12,7 +12,7 @@ and the recording's audio rate.
     sound-sorting  the reported simulated sound-sorting table: small with a longer audio window in
                    several tokens, motion oversampling, more steps and part of each chunk executed
     material-sorting  simulated material sorting: sound-sorting's recipe run with temporal ensembling
-    unplugging     the simulated unplugging task: sound-sorting's recipe run with temporal ensembling
+    unplugging     the simulated unplugging task: sound-sorting's recipe, temporal ensembling toward the newest
     pick-and-pour  simulated pick-and-pour: sound-sorting's view, uniform frames, temporal ensembling
 
 ``miccheck train act --preset NAME``, ``python -m miccheck_models.act.train`` (torchrun) and
@@ -176,17 +176,19 @@ MATERIAL_SORTING = dataclasses.replace(
 )
 
 # The simulated unplugging task (recorders/sim/unplugging; the paper's protocol: 20 demonstrations, 10 per
-# condition): sound-sorting's recipe run with temporal ensembling (0.01). After the release click a policy
-# has 0.83 s (2.5 mm at the demonstrated 3 mm/s) to stop pulling before it yanks; the 1 s audio window keeps
-# the click in view while it stops. Chosen on scene seed 4000 (demo seed 0): vision+audio 15/30 with
-# temporal ensembling, 11/30 executing 10 actions of each chunk (vision only 8/30 and 10/30)
-# (benchmarks/results/act_unplugging_demos0_*_scene4000*).
+# condition): sound-sorting's recipe run with temporal ensembling weighted toward the newest chunks (-0.1).
+# After the release click a policy has 0.83 s (2.5 mm at the demonstrated 3 mm/s) to stop pulling before it
+# yanks; the 1 s audio window keeps the click in view while it stops. While it pulls a tight plug, the far
+# ends of older chunks hedge over a lift that may come, and averaging them in (0.01, the oldest weighing
+# most) raised the tool 4-7 mm until the jaws slid off the seated plug. Chosen on scene seed 4000 (demo
+# seed 0, vision+audio): -0.1 24/30, -0.05 23/30, 0.01 15/30, 10 actions of each chunk executed 11/30
+# (vision only 8/30 at 0.01, 10/30 at 10 actions) (benchmarks/results/act_unplugging_demos0_*_scene4000*).
 UNPLUGGING = dataclasses.replace(
     SOUND_SORTING,
     name="unplugging",
-    summary="the simulated unplugging task (sound-sorting's recipe, temporal ensembling)",
+    summary="the simulated unplugging task (sound-sorting's recipe, temporal ensembling toward the newest chunks)",
     n_action_steps=1,
-    temporal_ensemble_coeff=0.01,
+    temporal_ensemble_coeff=-0.1,
 )
 
 # Simulated pick-and-pour (recorders/sim/pick_and_pour; the paper's protocol: 20 demonstrations, 10 soft and
