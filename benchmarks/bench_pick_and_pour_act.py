@@ -2,7 +2,7 @@
 the same demonstrations, evaluated closed loop as recorded rollouts on unseen scenes.
 
     python benchmarks/bench_pick_and_pour_act.py [--work runs/pick-and-pour] [--demo-seed 0] [--demos 20]
-        [--scene-seeds 4000 4001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--steps N]
+        [--scene-seeds 6000 6001] [--episodes 8] [--only audio|vision] [--no-swap-control] [--steps N]
         [--image-shift PX] [--paired-scenes] [--successes-only] [--temporal-ensemble COEFF]
 
 Every step is the command a user runs (each printed with its time):
@@ -12,8 +12,9 @@ Every step is the command a user runs (each printed with its time):
     miccheck train act --dataset DATA --out RUN --preset pick-and-pour [--no-audio] [--image-shift PX]
     miccheck eval act RUN --sim pick-and-pour --episodes N --seed S [--swap-audio]   (per scene set S)
 
-The default, 2 scene sets x 8 scenes x 2 caps = 32 rollouts per arm, meets the issue's "30 episodes per
-arm". Pooled over the scene sets, per arm: success per condition and overall with Wilson 95% intervals,
+The default, 2 scene sets x 8 scenes x 2 caps = 32 rollouts per arm on scene seeds 6000-6001 (the test
+scenes: never used to choose a preset or a setting; 4000-4001 is the validation set they are chosen on),
+meets the issue's "30 episodes per arm". Pooled over the scene sets, per arm: success per condition and overall with Wilson 95% intervals,
 and where the arms differ (``recorders.sim.pick_and_pour.grasp_table``: how far they closed, the grip force
 at lift-off, slips per phase, crushes). The swapped-audio control (the audio arm hearing the same scene with
 the other cap) is the third row. A run or an evaluation already in --work is reused, not repeated.
@@ -23,6 +24,7 @@ machine, load average, every command's time). ACT training takes 25+ min per arm
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -45,7 +47,7 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "pick-and-pour")
     ap.add_argument("--demo-seed", type=int, default=0)
     ap.add_argument("--demos", type=int, default=20)
-    ap.add_argument("--scene-seeds", type=int, nargs="+", default=[4000, 4001])
+    ap.add_argument("--scene-seeds", type=int, nargs="+", default=[6000, 6001])
     ap.add_argument("--episodes", type=int, default=8, help="evaluation scenes per condition and scene set")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")
@@ -90,6 +92,7 @@ def main(argv=None) -> int:
             name = arm + (" (swapped audio)" if swap else "")
             rows = [r for f in folders for r in rows_from_dataset(f)]
             tables[name] = grasp_summary(rows)
+            tables[name]["train_seconds"] = json.loads((run_dir / "train_result.json").read_text()).get("seconds")
             rollouts[name] = [str(f) for f in folders]
     for name, table in tables.items():
         print(format_grasp_table(f"{name}: ACT preset {TASK}, {args.demos} demos (seed {args.demo_seed}), scene sets "

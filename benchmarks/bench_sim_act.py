@@ -2,7 +2,7 @@
 demonstrations, evaluated closed loop as recorded rollouts on unseen scenes, with the swapped-audio control.
 
     python benchmarks/bench_sim_act.py --task material-sorting|unplugging|sound-sorting|pick-and-pour
-        [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 4000] [--episodes 15]
+        [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 6000] [--episodes 15]
         [--only audio|vision] [--no-swap-control] [--steps N] [--image-shift PX] [--paired-scenes] [--successes-only]
         [--audio-window S] [--audio-tokens N] [--temporal-ensemble COEFF]
 
@@ -13,8 +13,9 @@ Every step is the command a user runs (each printed with its time):
     miccheck train act --dataset DATA --out RUN --preset TASK [--no-audio] [--image-shift PX]
     miccheck eval act RUN --sim TASK --episodes N --seed S [--swap-audio]
 
-The default, 15 scenes x 2 conditions = 30 rollouts per arm on scene seed 4000 (never used to choose a
-preset), matches the issue's 30 episodes per arm. Per arm: success per condition and overall with Wilson
+The default, 15 scenes x 2 conditions = 30 rollouts per arm on scene seed 6000 (the test scenes: never used
+to choose a preset or a setting; scene seed 4000 is the validation set they are chosen on), matches the
+issue's 30 episodes per arm. Per arm: success per condition and overall with Wilson
 95% intervals, failure classes counted apart, scene pairs (for a task with bins, the vision ceiling: one
 success per pair; for material sorting, how many rollouts slid the pad pressed as the demonstrations do,
 ``recorders.sim.material_sorting.slides``), and for the audio arm the swapped-audio rollouts (each scene heard under the other
@@ -52,7 +53,7 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, help="default: runs/TASK")
     ap.add_argument("--demo-seed", type=int, default=0)
     ap.add_argument("--demos", type=int, default=20)
-    ap.add_argument("--scene-seed", type=int, default=4000)
+    ap.add_argument("--scene-seed", type=int, default=6000)
     ap.add_argument("--episodes", type=int, default=15, help="evaluation scenes per condition")
     ap.add_argument("--only", choices=("audio", "vision"), help="train and evaluate one arm")
     ap.add_argument("--no-swap-control", action="store_true", help="skip the swapped-audio rollouts")

@@ -13,6 +13,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from benchmarks.results_ablation import ablation_section  # noqa: E402
+
 RESULTS = ROOT / "benchmarks" / "results"
 DOC = ROOT / "docs" / "results.md"
 
@@ -307,8 +310,9 @@ def _sim_act_section(results: list[dict]) -> str:
     rows = ["## ACT closed loop (simulated material sorting, unplugging)", "",
             "`python benchmarks/bench_sim_act.py --task TASK`: 20 demonstrations (10 per condition), both arms trained "
             "on them with the task's preset (paired scenes: 10 scenes, each under both conditions, "
-            "`miccheck synth --paired-scenes`; successes only: `--successes-only`), recorded rollouts (`miccheck eval act --sim TASK`) on a scene seed "
-            "never used to choose the preset; k/n with 95% Wilson intervals. Failures are counted apart; for material "
+            "`miccheck synth --paired-scenes`; successes only: `--successes-only`), recorded rollouts (`miccheck eval act --sim TASK`): "
+            "scene seed 4000 is the validation set the presets' settings were chosen on, 6000 the test set, never used "
+            "to choose; k/n with 95% Wilson intervals. Failures are counted apart; for material "
             "sorting, \"slid >= 30 mm pressed\" counts the rollouts that slid the pad on the table as the "
             "demonstrations do (about 60 mm), the only time its face is heard. Swapped "
             "audio: for a task with bins, grasped rollouts whose bin follows the fed audio; without bins, the "
@@ -559,7 +563,8 @@ def render() -> str:
                                   _melcnn_rows(melcnn) if melcnn else None) if rows]
     return (HEADER + "\n".join("\n".join(rows) for rows in sections) + _contacts_section(results)
             + _listen_section(results) + _sim_speed_section(results) + _sim_experts_section(results)
-            + _pour_experts_section(results) + _pour_act_section(results) + _sim_act_section(results) + _probe_listening_section(results) + _probe_rollouts_section(results)
+            + _pour_experts_section(results) + ablation_section(results) + _pour_act_section(results)
+            + _sim_act_section(results) + _probe_listening_section(results) + _probe_rollouts_section(results)
             + _train_overhead_section(results)
             + _vs_lerobot_section(results))
 

@@ -29,3 +29,18 @@ def test_every_result_file_names_its_command_seeds_commit_and_machine():
                 lo, hi = fig["ci95"]
                 assert lo <= fig["accuracy"] <= hi, f"{p.name}: {name}: interval does not hold its accuracy"
                 assert fig["correct"] == round(fig["accuracy"] * fig["n"]), f"{p.name}: {name}: counts"
+
+
+def test_the_ablation_tables_hold_only_what_the_presets_report():
+    import json
+
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.results_ablation import reported
+
+    def result(name):
+        return json.loads((ROOT / "benchmarks" / "results" / f"act_material-sorting_{name}.json").read_text())
+
+    assert reported(result("demos0_paired_ok_audio1s5tok_scene6000_te0.01_audio"))   # the preset, test scenes
+    assert not reported(result("demos0_paired_ok_audio1s5tok_scene4000_te0.01_audio"))  # validation scenes
+    assert not reported(result("demos0_paired_ok_audio2s10tok_scene6000_te0.01_audio"))  # another window
+    assert not reported(result("demos0_paired_ok_audio1s5tok_scene4000_te-0.1_audio"))  # another evaluation
