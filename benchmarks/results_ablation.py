@@ -23,15 +23,21 @@ from miccheck_models.act.presets import get_preset  # noqa: E402
 #: The test scene seeds of each task (never used to choose a preset's setting; 4000 is the validation set).
 TEST_SCENES = {"material-sorting": [6000], "unplugging": [6000], "pick-and-pour": [6000, 6001]}
 ARMS = ("vision+audio", "vision+audio (swapped audio)", "vision")
+#: Where the vision arm's own validation chose another evaluation than the preset's (chosen on the audio arm):
+#: (task, coefficient). Unplugging, scene seed 4000, demo seed 0, vision only: 0.01 8/30, -0.05 13/30, -0.1 10/30
+#: (benchmarks/results/act_unplugging_demos0_paired_ok_scene4000_te*_vision.json). Shown as a row of its own.
+VISION_OWN = {"unplugging": -0.05}
 
 
-def reported(r: dict) -> bool:
-    """Whether result file ``r`` is its task's preset on the test scenes (module docstring)."""
+def reported(r: dict, coeff: float | None = None) -> bool:
+    """Whether result file ``r`` is its task's preset on the test scenes (module docstring); ``coeff``: with
+    this evaluation instead of the preset's."""
     task = r.get("task")
     if r.get("kind") not in ("sim_act", "pick_and_pour_act") or task not in TEST_SCENES:
         return False
     preset = get_preset(task)
-    if r.get("scene_seeds") != TEST_SCENES[task] or r.get("temporal_ensemble_coeff") != preset.temporal_ensemble_coeff:
+    want = preset.temporal_ensemble_coeff if coeff is None else coeff
+    if r.get("scene_seeds") != TEST_SCENES[task] or r.get("temporal_ensemble_coeff") != want:
         return False
     if r.get("steps") is not None or r.get("image_shift_px") != "preset":
         return False
@@ -48,10 +54,17 @@ def _cell(k: int, n: int) -> str:
 
 def _tally(tables: list[dict]) -> dict:
     """Pooled successes per condition and overall, and (swapped arms of tasks with bins) follows-audio."""
-    out = {"overall": [0, 0], "conditions": {}, "follows": [0, 0]}
+    out = {"overall": [0, 0], "conditions": {}, "follows": [0, 0], "failures": {}}
     for t in tables:
-        out["overall"][0] += t["overall"]["successes"]
-        out["overall"][1] += t["overall"]["episodes"]
+        o = t["overall"]
+        out["overall"][0] += o["successes"]
+        out["overall"][1] += o["episodes"]
+        # failure classes: the rollout table's counts, or pick-and-pour's outcomes other than poured
+        counts = o.get("outcomes") or {k: v for k, v in o.items() if isinstance(v, int)
+                                        and k not in ("episodes", "successes", "unjudged")}
+        for k, v in counts.items():
+            if v and k != "poured":
+                out["failures"][k] = out["failures"].get(k, 0) + v
         for c, v in t["conditions"].items():
             kn = out["conditions"].setdefault(c, [0, 0])
             kn[0], kn[1] = kn[0] + v["successes"], kn[1] + v["episodes"]
@@ -65,6 +78,8 @@ def _tally(tables: list[dict]) -> dict:
 def ablation_section(results: list[dict]) -> str:
     """Markdown: one table per task with reported results (``reported``), arms x demonstration seeds."""
     chosen = [r for r in results if reported(r)]
+    own = [r for r in results if r.get("task") in VISION_OWN and reported(r, VISION_OWN[r["task"]])
+           and "vision" in r["arms"]]
     if not chosen:
         return ""
     rows = ["## The ablation: each simulated task as its preset runs it, on the test scenes", "",
@@ -79,15 +94,19 @@ def ablation_section(results: list[dict]) -> str:
         mine = [r for r in chosen if r["task"] == task]
         if not mine:
             continue
+        arms = [(arm, arm, mine) for arm in ARMS]
+        if task in VISION_OWN:
+            arms.append((f"vision, temporal ensembling {VISION_OWN[task]:g} (its own validation's choice)", "vision",
+                         [r for r in own if r["task"] == task]))
         seeds = sorted({r["demo_seed"] for r in mine})
         preset = get_preset(task)
         rows += [f"### {task} (preset `{task}`: temporal ensembling {preset.temporal_ensemble_coeff:g}, audio "
                  f"{preset.audio_window_s:g} s in {preset.audio_tokens} tokens)", "",
                  "| arm | " + " | ".join(f"demo seed {s}" for s in seeds) + " | pooled | pooled per condition | "
-                 "follows audio | train s (median) |",
-                 "|---|" + "---|" * len(seeds) + "---|---|---|---|"]
-        for arm in ARMS:
-            latest = {s: [r["arms"][arm] for r in mine if r["demo_seed"] == s and arm in r["arms"]][-1:] for s in seeds}
+                 "failures (pooled) | follows audio | train s (median) |",
+                 "|---|" + "---|" * len(seeds) + "---|---|---|---|---|"]
+        for shown, arm, files in arms:
+            latest = {s: [r["arms"][arm] for r in files if r["demo_seed"] == s and arm in r["arms"]][-1:] for s in seeds}
             tables = [t for ts in latest.values() for t in ts]   # one result per seed: the last file by name
             if not tables:
                 continue
@@ -95,11 +114,12 @@ def ablation_section(results: list[dict]) -> str:
             pooled = _tally(tables)
             conds = "; ".join(f"{c} {_cell(*kn)}" for c, kn in pooled["conditions"].items())
             follows = _cell(*pooled["follows"]) if pooled["follows"][1] else "-"
+            failures = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in sorted(pooled["failures"].items())) or "-"
             train = [t["train_seconds"] for t in tables if t.get("train_seconds")]
-            rows.append(f"| {arm} | " + " | ".join(cols) + f" | {_cell(*pooled['overall'])} | {conds} | {follows} | "
+            rows.append(f"| {shown} | " + " | ".join(cols) + f" | {_cell(*pooled['overall'])} | {conds} | {failures} | {follows} | "
                         + (f"{statistics.median(train):.0f} |" if train else "- |"))
         rows.append("")
-        names = dict.fromkeys(sorted(r["name"] for r in mine))
+        names = dict.fromkeys(sorted(r["name"] for r in mine + [r for r in own if r["task"] == task]))
         rows.append("Result files: " + ", ".join(f"`{n}`" for n in names))
         rows.append("")
     return "\n" + "\n".join(rows)
