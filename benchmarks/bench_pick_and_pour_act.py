@@ -14,8 +14,8 @@ Every step is the command a user runs (each printed with its time):
 
 The default, 2 scene sets x 8 scenes x 2 caps = 32 rollouts per arm on scene seeds 6000-6001 (the test
 scenes: never used to choose a preset or a setting; 4000-4001 is the validation set they are chosen on),
-meets the issue's "30 episodes per arm". Pooled over the scene sets, per arm: success per condition and overall with Wilson 95% intervals,
-and where the arms differ (``recorders.sim.pick_and_pour.grasp_table``: how far they closed, the grip force
+meets the issue's "30 episodes per arm". Pooled over the scene sets, per arm: success per condition and
+overall with Wilson 95% intervals, and where the arms differ (``recorders.sim.pick_and_pour.grasp_table``: how far they closed, the grip force
 at lift-off, slips per phase, crushes). The swapped-audio control (the audio arm hearing the same scene with
 the other cap) is the third row. A run or an evaluation already in --work is reused, not repeated.
 Writes ``benchmarks/results/act_pick-and-pour_demos<D>_scenes<S...>.json`` (command, seeds, commit, date,
@@ -78,6 +78,7 @@ def main(argv=None) -> int:
         if not (run_dir / "train_result.json").exists():
             run([*MICCHECK, "train", "act", "--dataset", str(data), "--out", str(run_dir), "--preset", TASK,
                  *flag, *train_flags(args)], log)
+        train_seconds = json.loads((run_dir / "train_result.json").read_text()).get("seconds")
         evaluation = evaluations[arm] = run_evaluation(args, run_dir)
         for swap in ([False, True] if key == "audio" and not args.no_swap_control else [False]):
             folders = []
@@ -92,7 +93,7 @@ def main(argv=None) -> int:
             name = arm + (" (swapped audio)" if swap else "")
             rows = [r for f in folders for r in rows_from_dataset(f)]
             tables[name] = grasp_summary(rows)
-            tables[name]["train_seconds"] = json.loads((run_dir / "train_result.json").read_text()).get("seconds")
+            tables[name]["train_seconds"] = train_seconds
             rollouts[name] = [str(f) for f in folders]
     for name, table in tables.items():
         print(format_grasp_table(f"{name}: ACT preset {TASK}, {args.demos} demos (seed {args.demo_seed}), scene sets "

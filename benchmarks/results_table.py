@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 from benchmarks.results_ablation import ablation_section  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"

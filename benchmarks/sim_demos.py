@@ -73,7 +73,7 @@ def one_evaluation(evaluations: dict) -> dict:
     distinct = {json.dumps(e, sort_keys=True) for e in evaluations.values()}
     if len(distinct) > 1:
         raise SystemExit(f"miccheck: error: arms: evaluated differently ({evaluations}); retrain one or pass --only")
-    return next(iter(evaluations.values()), {"temporal_ensemble_coeff": None, "n_action_steps": None})
+    return next(iter(evaluations.values()))
 
 
 def eval_flags(args) -> list[str]:

@@ -37,10 +37,13 @@ def test_the_ablation_tables_hold_only_what_the_presets_report():
     sys.path.insert(0, str(ROOT))
     from benchmarks.results_ablation import reported
 
-    def result(name):
-        return json.loads((ROOT / "benchmarks" / "results" / f"act_material-sorting_{name}.json").read_text())
+    def result(name, task="material-sorting"):
+        return json.loads((ROOT / "benchmarks" / "results" / f"act_{task}_{name}.json").read_text())
 
     assert reported(result("demos0_paired_ok_audio1s5tok_scene6000_te0.01_audio"))   # the preset, test scenes
     assert not reported(result("demos0_paired_ok_audio1s5tok_scene4000_te0.01_audio"))  # validation scenes
     assert not reported(result("demos0_paired_ok_audio2s10tok_scene6000_te0.01_audio"))  # another window
     assert not reported(result("demos0_paired_ok_audio1s5tok_scene4000_te-0.1_audio"))  # another evaluation
+    # test scenes, but not the preset's evaluation (unplugging's is -0.1), unless asked for by name
+    other = result("demos0_paired_ok_scene6000_te0.01_audio", "unplugging")
+    assert not reported(other) and reported(other, 0.01)
