@@ -55,6 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-seconds", type=float, help="rollout length limit (default: the rig's)")
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
+    if args.spread_scenes:
+        ap.error(f"--spread-scenes: {TASK} has no spread scenes")
 
     from miccheck_data import Dataset
     from recorders.sim.pick_and_pour.grasp_table import format_grasp_table, grasp_summary, rows_from_dataset

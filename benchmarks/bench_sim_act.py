@@ -4,11 +4,11 @@ demonstrations, evaluated closed loop as recorded rollouts on unseen scenes, wit
     python benchmarks/bench_sim_act.py --task material-sorting|unplugging|sound-sorting|pick-and-pour
         [--work runs/TASK] [--demo-seed 0] [--demos 20] [--scene-seed 6000] [--episodes 15]
         [--only audio|vision] [--no-swap-control] [--steps N] [--image-shift PX] [--paired-scenes] [--successes-only]
-        [--audio-window S] [--audio-tokens N] [--temporal-ensemble COEFF]
+        [--spread-scenes] [--audio-window S] [--audio-tokens N] [--temporal-ensemble COEFF]
 
 Every step is the command a user runs (each printed with its time):
 
-    miccheck synth TASK DATA --episodes 20 --seed DEMO_SEED [--paired-scenes] [--successes-only]
+    miccheck synth TASK DATA --episodes 20 --seed DEMO_SEED [--paired-scenes] [--successes-only] [--spread-scenes]
                                                          (the paper's protocol: 10 per condition)
     miccheck train act --dataset DATA --out RUN --preset TASK [--no-audio] [--image-shift PX]
     miccheck eval act RUN --sim TASK --episodes N --seed S [--swap-audio]
@@ -47,6 +47,7 @@ from benchmarks.sim_demos import (add_variant_arguments, audio_window, demo_suff
 
 def main(argv=None) -> int:
     from recorders.sim.tasks import TASKS
+    from recorders.sim.tasks import task as sim_task
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", required=True, choices=sorted(TASKS))
@@ -60,6 +61,8 @@ def main(argv=None) -> int:
     add_variant_arguments(ap)
     ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
+    if args.spread_scenes and not sim_task(args.task).spread:
+        ap.error(f"--spread-scenes: {args.task} has no spread scenes")
 
     from miccheck_data import Dataset
     from miccheck_data.rollouts import format_table, success_table

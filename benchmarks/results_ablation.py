@@ -27,6 +27,9 @@ ARMS = ("vision+audio", "vision+audio (swapped audio)", "vision")
 #: (task, coefficient). Unplugging, scene seed 4000, demo seed 0, vision only: 0.01 8/30, -0.05 13/30, -0.1 10/30
 #: (benchmarks/results/act_unplugging_demos0_paired_ok_scene4000_te*_vision.json). Shown as a row of its own.
 VISION_OWN = {"unplugging": -0.05}
+#: Tasks whose reported protocol spreads the demonstrations' scenes (``miccheck synth --spread-scenes``); a
+#: result counts only when its demonstrations were drawn as its task's protocol says.
+SPREAD: set[str] = set()
 
 
 def reported(r: dict, coeff: float | None = None) -> bool:
@@ -42,6 +45,8 @@ def reported(r: dict, coeff: float | None = None) -> bool:
     if r.get("steps") is not None or r.get("image_shift_px") != "preset":
         return False
     if not (r.get("paired_scenes") and r.get("successes_only")) or r.get("placement_mm") != placement_mm(task):
+        return False
+    if bool(r.get("spread_scenes")) != (task in SPREAD):
         return False
     window = {"seconds": preset.audio_window_s, "tokens": preset.audio_tokens}
     return all(t.get("audio_window") in (None, window) for t in r["arms"].values())

@@ -18,6 +18,9 @@ def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
                     help="demonstrations of 10 scenes, each under both conditions (miccheck synth --paired-scenes)")
     ap.add_argument("--successes-only", action="store_true",
                     help="only demonstrations that succeeded (miccheck synth --successes-only)")
+    ap.add_argument("--spread-scenes", action="store_true",
+                    help="demonstrations whose hidden quantity is spread over its range (miccheck synth "
+                         "--spread-scenes; unplugging: the holding force)")
     ap.add_argument("--steps", type=int, help="training steps (default: the preset's)")
     ap.add_argument("--image-shift", type=int, help="random image shift in pixels (default: the preset's)")
     ap.add_argument("--audio-window", type=float, help="seconds of audio per frame (default: the preset's)")
@@ -28,12 +31,15 @@ def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def demo_suffix(args) -> str:
-    """``_paired``, ``_ok`` (successes only) or both: the demonstrations folder's variant."""
-    return ("_paired" if args.paired_scenes else "") + ("_ok" if args.successes_only else "")
+    """``_paired``, ``_ok`` (successes only), ``_spread`` (spread scenes) or several: the demonstrations folder's
+    variant."""
+    return ("_paired" if args.paired_scenes else "") + ("_ok" if args.successes_only else "") + \
+        ("_spread" if getattr(args, "spread_scenes", False) else "")
 
 
 def synth_flags(args) -> list[str]:
-    return ["--paired-scenes"] * bool(args.paired_scenes) + ["--successes-only"] * bool(args.successes_only)
+    return ["--paired-scenes"] * bool(args.paired_scenes) + ["--successes-only"] * bool(args.successes_only) + \
+        ["--spread-scenes"] * bool(getattr(args, "spread_scenes", False))
 
 
 def train_flags(args) -> list[str]:
@@ -84,6 +90,7 @@ def eval_flags(args) -> list[str]:
 def variant_fields(args) -> dict:
     """What the results file records of the variant."""
     return {"paired_scenes": bool(args.paired_scenes), "successes_only": bool(args.successes_only),
+            "spread_scenes": bool(getattr(args, "spread_scenes", False)),
             "steps": args.steps, "image_shift_px": args.image_shift if args.image_shift is not None else "preset"}
 
 

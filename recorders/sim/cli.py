@@ -2,6 +2,7 @@
 
     miccheck synth materials OUT [--seed S] [--takes-per-class N] [--seconds S]
     miccheck synth TASK OUT [--episodes N] [--seed S] [--height H] [--width W] [--paired-scenes] [--successes-only]
+                            [--spread-scenes]   (unplugging: the holding force)
                                                                     (TASK: recorders.sim.tasks)
 
 Handlers import the simulators only when they run.
@@ -26,17 +27,21 @@ def cmd_synth_task(args) -> int:
     rig = task(args.what).rig()
     write = rig.write_demonstrations
     paired = {"paired": True} if args.paired_scenes else {}
+    if getattr(args, "spread_scenes", False):
+        paired["spread_scenes"] = True
     if args.successes_only:
         from .successful_demos import write_successful_demonstrations
 
+        strata = {"stratify": rig.SPREAD_LABEL} if paired.get("spread_scenes") and args.paired_scenes else {}
         summary = write_successful_demonstrations(write, args.out, episodes=args.episodes, seed=args.seed,
                                                   image_size=(args.height, args.width),
-                                                  conditions=len(rig.CONDITIONS), **paired)
+                                                  conditions=len(rig.CONDITIONS), **paired, **strata)
         kept = f" (successful ones: kept {args.episodes} of {summary['recorded']} recorded)"
     else:
         summary = write(args.out, episodes=args.episodes, seed=args.seed, image_size=(args.height, args.width), **paired)
         kept = ""
-    pairs = " (each scene once per condition)" if args.paired_scenes else ""
+    pairs = (" (each scene once per condition)" if args.paired_scenes else "") + \
+        (f" ({task(args.what).spread} spread over its range)" if getattr(args, "spread_scenes", False) else "")
     print(f"wrote {args.episodes} {args.what} demonstrations{pairs}{kept} to {args.out}: {summary}")
     return 0
 
@@ -70,4 +75,10 @@ def add_synth_commands(sub) -> None:
                        help="keep only demonstrations that succeeded (the paper's protocol): records up to 3x as "
                             "many scenes and keeps the first that succeed, half per condition (whole pairs with "
                             "--paired-scenes); OUT must not hold a dataset yet")
+        if t.spread:
+            s.add_argument("--spread-scenes", action="store_true",
+                           help=f"spread {t.spread} over its range scene by scene (a golden-ratio sequence), so that "
+                                "any ten demonstrations cover it; with --paired-scenes --successes-only, the first "
+                                "successful scene in each tenth of the range is kept; default: an independent draw "
+                                "per scene")
         s.set_defaults(func=cmd_synth_task)

@@ -26,16 +26,36 @@ def _row(entry: dict) -> dict:
             "outcome": labels.get("outcome"), "success": bool(entry.get("success"))}
 
 
-def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool) -> list[dict]:
+def _stratified(groups: list[list[dict]], per_condition: int, key: str) -> list[list[dict]]:
+    """Of ``groups`` (each a scene's successful episodes, in scene order), the first whose label ``key`` (a
+    draw in [0, 1)) lies in each ``1 / per_condition`` of the range, then, for strata none fell in, the first
+    ones left."""
+    chosen: dict[int, list[dict]] = {}
+    for g in groups:
+        k = min(int(float(g[0]["labels"][key]) * per_condition), per_condition - 1)
+        chosen.setdefault(k, g)
+    rest = [g for g in groups if all(g is not c for c in chosen.values())]
+    picked = list(chosen.values()) + rest[:max(0, per_condition - len(chosen))]
+    order = {id(g): i for i, g in enumerate(groups)}
+    return sorted(picked, key=lambda g: order[id(g)])
+
+
+def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool, stratify: str | None = None) -> list[dict]:
     """The staged entries kept: by scene (in order), the successful ones, ``per_condition`` of each condition.
     An episode without a ``scene`` label (sound sorting's direct writer) has the scene of its place in the
-    recording order: i, or i // conditions when paired."""
+    recording order: i, or i // conditions when paired. ``stratify`` (paired scenes only): the label holding
+    each scene's draw in [0, 1) (spread scenes): one scene per ``1 / per_condition`` of that range, the first
+    that succeeded there (``_stratified``), rather than the first ones."""
     conditions = sorted({str((e.get("labels") or {}).get("condition")) for e in episodes})
     scenes: dict[str, list[dict]] = {}
     for i, e in enumerate(sorted(episodes, key=lambda e: e["episode_id"])):
         scene = (e.get("labels") or {}).get("scene")
         scenes.setdefault(str(scene if scene is not None else (i // len(conditions) if paired else i)), []).append(e)
     kept, count = [], {c: 0 for c in conditions}
+    if stratify and paired:
+        whole = [[e for e in g if e.get("success")] for g in scenes.values()]
+        whole = [g for g in whole if len(g) == len(conditions)]
+        return [e for g in _stratified(whole, per_condition, stratify) for e in g]
     for group in scenes.values():
         ok = [e for e in group if e.get("success")]
         if paired:
@@ -54,11 +74,12 @@ def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool) -> list
 
 def write_successful_demonstrations(write_demonstrations, dataset_root: str | Path, *, episodes: int = 20,
                                     seed: int = 0, paired: bool = False, attempts: int = 3, conditions: int = 2,
-                                    **kwargs) -> dict:
+                                    stratify: str | None = None, **kwargs) -> dict:
     """``episodes`` successful demonstrations of a task (its rig's ``write_demonstrations``, which alternates
     ``conditions`` conditions) in a new dataset.
 
-    Returns the summary ``write_demonstrations`` gives for the kept episodes, plus ``recorded`` (how many were
+    ``stratify``: the label of each scene's spread draw (``_kept_scenes``). Returns the summary
+    ``write_demonstrations`` gives for the kept episodes, plus ``recorded`` (how many were
     recorded to find them) and ``discarded`` (episode_id, scene, condition, outcome of each one left out).
     ``DatasetError`` when ``attempts * episodes`` recorded scenes do not hold enough successes, or when the folder
     already holds a dataset.
@@ -80,7 +101,7 @@ def write_successful_demonstrations(write_demonstrations, dataset_root: str | Pa
         extra = {"paired": True} if paired else {}
         write_demonstrations(staging, episodes=episodes * attempts, seed=seed, **extra, **kwargs)
         staged = Dataset.open(staging)
-        kept = _kept_scenes(staged.entries, episodes // n_cond, paired)
+        kept = _kept_scenes(staged.entries, episodes // n_cond, paired, stratify)
         if len(kept) < episodes:
             ok = sum(bool(e.get("success")) for e in staged.entries)
             raise DatasetError(root, "episodes", f"{ok} of {len(staged.entries)} recorded demonstrations succeeded"

@@ -31,6 +31,9 @@ class SimTask:
     name: str  # what the command line calls it
     package: str  # the package under recorders.sim
     help: str
+    #: What ``miccheck synth TASK --spread-scenes`` spreads over its range, scene by scene (the rig takes
+    #: ``spread_scenes=True``); empty: the task has no such option.
+    spread: str = ""
 
     def rig(self):
         """The task's ``rig`` module (imported now)."""
@@ -41,7 +44,8 @@ TASKS: dict[str, SimTask] = {t.name: t for t in (
     SimTask("sound-sorting", "sound_sorting",
             "the paper's task (ii): pick a cap, shake it, left bin if it rattles (a screw inside), right bin if not"),
     SimTask("material-sorting", "material_sorting", "the paper's task (iv): slide a sticky-note pad, left bin if it squeaks (film), right if not"),
-    SimTask("unplugging", "unplugging", "the paper's task (iii): pull a seated connector until the release click, then lift it"),
+    SimTask("unplugging", "unplugging", "the paper's task (iii): pull a seated connector until the release click, then lift it",
+            spread="the socket's holding force"),
     SimTask("pick-and-pour", "pick_and_pour", "the paper's task (i): pick a deformable cap, pour the screw inside into a container"),
 )}
 

@@ -37,7 +37,8 @@ class UnpluggingSim:
     """Kinematic SO-101-like arm, a connector seated in a socket, a camera and a pin mic.
 
     Parameters are those of ``SoundSortingSim`` with ``condition`` ("tight" or "loose": the socket's
-    holding force range, ``world.HOLD_N``) in place of ``has_screw``. One ``step()`` is
+    holding force range, ``world.HOLD_N``) in place of ``has_screw``, and ``hold_u``: the holding-force draw
+    in [0, 1) to use instead of the scene's own (spread scenes, ``world.spread_hold_u``). One ``step()`` is
     ``1 / control_rate_hz`` s; its audio is the samples ``[floor((k-1) sr / rate), floor(k sr / rate))``.
 
     Observation (``reset()`` / ``step()``), a dict: ``state`` float32 (6,) joints (deg, gripper %);
@@ -47,10 +48,12 @@ class UnpluggingSim:
 
     def __init__(self, seed, condition: str, *, image_size: tuple[int, int] = (96, 128),
                  control_rate_hz: float = 50.0, audio_rate: int = SAMPLE_RATE, pixel_noise: float = 2.0,
-                 start_time_ns: int = 1_000_000_000):
+                 start_time_ns: int = 1_000_000_000, hold_u: float | None = None):
         if condition not in CONDITIONS:
             raise ValueError(f"condition must be one of {CONDITIONS}, not {condition!r}")
         self.condition = condition
+        # The scene's holding-force draw in [0, 1) in place of its own (``world.spread_hold_u``); None: its own.
+        self.hold_u_override = None if hold_u is None else float(hold_u)
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.control_rate_hz = float(control_rate_hz)
         self.audio_rate = int(audio_rate)
@@ -78,6 +81,8 @@ class UnpluggingSim:
             self.condition = condition
         rng = self._scene_rng
         self.hold_u = float(rng.uniform())      # drawn first, the same under both conditions
+        if self.hold_u_override is not None:    # drawn all the same: the rest of the scene stays as it was
+            self.hold_u = self.hold_u_override
         self.socket_xy = np.array([rng.uniform(*SOCKET_X), rng.uniform(*SOCKET_Y)])
         self.q = np.clip(HOME_POSE + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 1, 2, 3]), *JOINT_LIMITS.T)
         self.renderer = UnplugRenderer(self.camera, rng, self._pixel_rng, self.pixel_noise, self.socket_xy)

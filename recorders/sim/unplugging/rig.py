@@ -29,11 +29,14 @@ from ..sound_sorting.rig_devices import NS
 from .demos import write_demonstrations  # noqa: F401  (``miccheck synth unplugging``)
 from .env import UnpluggingSim
 from .expert import UnplugExpert
-from .world import CONDITIONS, LABELS_BASE
+from .world import CONDITIONS, LABELS_BASE, spread_hold_u
 
 __all__ = ["ExpertSource", "UnpluggingRig", "record_demonstrations", "run_rollouts", "rollout_plans",
            "CONDITIONS", "BINS", "DEMO_SECONDS", "ROLLOUT_SECONDS"]
 
+#: The episode label holding a spread scene's holding-force draw (``spread_scenes``): the successful
+#: demonstrations keep one scene per tenth of the range by it (``successful_demos``).
+SPREAD_LABEL = "hold_u"
 BINS = ()                # no decision between bins: the outcome is whether the plug came out right
 DEMO_SECONDS = 15.0      # the expert's longest demonstration is about 10 s
 ROLLOUT_SECONDS = 12.0
@@ -46,6 +49,12 @@ class UnpluggingRig(SoundSortingRig):
 
     SIM_SOURCE = "UnpluggingSim"  # the devices' info, stored in every episode, names this simulator
 
+    def __init__(self, *, spread_scenes: bool = False, **kwargs):
+        """``kwargs``: ``SoundSortingRig``'s. ``spread_scenes``: scene i's holding-force draw is
+        ``world.spread_hold_u(seed, i)`` (consecutive scenes spread over the range) instead of its own."""
+        super().__init__(**kwargs)
+        self.spread_scenes = bool(spread_scenes)
+
     def begin_episode(self, plan: EpisodePlan, index: int) -> None:
         cond = plan.labels.get("condition")
         if cond not in CONDITIONS:
@@ -53,9 +62,12 @@ class UnpluggingRig(SoundSortingRig):
         self.scene, self.condition = int(plan.labels.get("scene", index)), cond
         start = self.now_ns() + NS
 
+        hold_u = spread_hold_u(self.seed, self.scene) if self.spread_scenes else None
+
         def make(condition: str) -> UnpluggingSim:
             return UnpluggingSim((self.seed, self.scene), condition, image_size=self.image_size,
-                                 control_rate_hz=self.control_rate_hz, audio_rate=self.audio_rate, start_time_ns=start)
+                                 control_rate_hz=self.control_rate_hz, audio_rate=self.audio_rate, start_time_ns=start,
+                                 hold_u=hold_u)
         self.sim = make(cond)
         obs = self.sim.reset()
         t0 = int(obs["time_ns"])
@@ -75,7 +87,7 @@ class UnpluggingRig(SoundSortingRig):
         c = sim.connector
         data = {"outcome": sim.outcome(), "failure": sim.failure(), "success": sim.success(), "steps": sim.k,
                 "grasped": c.grasps > 0, "hold_n": round(c.hold_n, 2), "peak_force_n": round(c.peak_force, 2),
-                "plug_xyz": [round(float(v), 4) for v in c.grip]}
+                "plug_xyz": [round(float(v), 4) for v in c.grip], "spread_scenes": self.spread_scenes}
         if self.twin is not None:
             data.update(swap_audio=True, fed_hold_n=round(self.twin.connector.hold_n, 2),
                         twin_diverged_step=self.twin_diverged_step)
@@ -83,6 +95,8 @@ class UnpluggingRig(SoundSortingRig):
         labels = {"outcome": sim.outcome(), "grasped": str(c.grasps > 0).lower(), "audio_condition": heard.condition}
         if sim.failure():
             labels["failure"] = sim.failure()
+        if self.spread_scenes:
+            labels[SPREAD_LABEL] = f"{sim.hold_u:.6f}"
         return {"success": sim.success(), "labels": labels}
 
     def session(self, dataset, action_source, **kwargs):
@@ -127,7 +141,9 @@ def record_demonstrations(dataset, *, episodes: int = 20, seed: int = 0, max_sec
                           image_size: tuple[int, int] = (96, 128), paired: bool = False,
                           **rig_kwargs) -> list[EpisodeResult]:
     """The listening expert through the session: episode i tight when i is even, scene ``(seed, i)``
-    (``paired``: ``(seed, i // 2)``, each scene once per condition)."""
+    (``paired``: ``(seed, i // 2)``, each scene once per condition). ``rig_kwargs``: ``UnpluggingRig``'s
+    (``spread_scenes=True``: holding forces spread over each condition's range, ``miccheck synth unplugging
+    --spread-scenes``)."""
     rig = UnpluggingRig(seed=seed, image_size=image_size, stop_on_outcome=False, **rig_kwargs)
     plans = alternating_plans(conditions=CONDITIONS, episodes=episodes, seed=seed, max_seconds=max_seconds,
                               task=TASK, labels_base=LABELS_BASE, notes=NOTES, paired=paired)

@@ -57,6 +57,8 @@ LIFT_CLEAR = 0.020       # m: a free plug held this far above its seated height 
 #: under both conditions (so a scene's twin under the other condition is the same socket, tighter or looser).
 HOLD_N = {"tight": (18.0, 50.0), "loose": (3.0, 15.0)}
 CONDITIONS = tuple(HOLD_N)
+#: The golden ratio's fractional part: the step of the spread scene draws (``spread_hold_u``).
+GOLDEN = (5 ** 0.5 - 1) / 2
 
 #: Labels every episode of this task carries (plus "condition").
 LABELS_BASE = {"task": "unplugging", "object": "connector", "interaction": "pull"}
@@ -68,6 +70,16 @@ def hold_force(condition: str, u: float) -> float:
         raise ValueError(f"condition must be one of {CONDITIONS}, not {condition!r}")
     lo, hi = HOLD_N[condition]
     return lo + float(u) * (hi - lo)
+
+
+def spread_hold_u(seed: int, scene: int) -> float:
+    """Scene ``scene``'s holding-force draw u in [0, 1) under spread scenes (``miccheck synth unplugging
+    --spread-scenes``): ``frac(u0 + scene * GOLDEN)``, u0 from the seed. Any n consecutive scenes then lie
+    near the n quantiles, one in each 1/n of the range give or take one, where n independent uniform
+    draws leave gaps (ten demonstrations can miss the top fifth of the range); scenes skipped because a
+    demonstration failed leave the rest spread."""
+    u0 = float(np.random.default_rng([int(seed), 0x5EED]).uniform())
+    return float((u0 + int(scene) * GOLDEN) % 1.0)
 
 
 def seated_grip_point(socket_xy) -> np.ndarray:

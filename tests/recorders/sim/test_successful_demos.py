@@ -82,3 +82,48 @@ def test_synth_refuses_an_existing_dataset_in_one_line(tmp_path):
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("miccheck: error: ") and "manifest.json" in lines[0], lines
+
+
+def spread_entry(i, scene, cond, ok, u):
+    e = entry(i, scene, cond, ok)
+    e["labels"]["hold_u"] = f"{u:.6f}"
+    return e
+
+
+def test_stratified_demonstrations_keep_one_scene_per_stratum_then_fill_the_gaps():
+    # Four scenes' draws: 0.10 and 0.20 share the lower half, 0.40 too; 0.70 is the only upper one.
+    us = [0.10, 0.20, 0.40, 0.70]
+    staged = [spread_entry(2 * s + k, s, "ab"[k], True, u) for s, u in enumerate(us) for k in range(2)]
+    kept = _kept_scenes(staged, 2, paired=True, stratify="hold_u")
+    assert [e["labels"]["scene"] for e in kept] == ["0", "0", "3", "3"]  # the first of each half, scene order
+    # Without the upper scene's success, the gap is filled with the first scene left: the second lower one.
+    staged[7]["success"] = False
+    kept = _kept_scenes(staged, 2, paired=True, stratify="hold_u")
+    assert [e["labels"]["scene"] for e in kept] == ["0", "0", "1", "1"]
+    assert [e["labels"]["scene"] for e in _kept_scenes(staged, 2, paired=True)] == ["0", "0", "1", "1"]
+
+
+def test_spread_holding_forces_cover_the_range_and_leave_the_rest_of_the_scene(tmp_path):
+    import numpy as np
+
+    from recorders.sim.unplugging.rig import SPREAD_LABEL, UnpluggingRig, record_demonstrations
+    from recorders.sim.unplugging.world import spread_hold_u
+
+    for seed in range(5):
+        for first in (0, 7, 20):
+            u = np.sort([spread_hold_u(seed, first + i) for i in range(10)])
+            assert 0 <= u[0] and u[-1] < 1
+            # any ten consecutive scenes: no gap wider than 0.17 of the range, ends included
+            assert np.diff(np.concatenate([[0.0], u, [1.0]])).max() < 0.17
+    assert spread_hold_u(3, 4) == spread_hold_u(3, 4) != spread_hold_u(4, 4)
+    rigs = {spread: UnpluggingRig(seed=2, spread_scenes=spread) for spread in (False, True)}
+    for rig in rigs.values():
+        from recorders.episode import EpisodePlan
+
+        rig.begin_episode(EpisodePlan(seconds=1.0, labels={"condition": "tight", "scene": "5"}), 0)
+    plain, spread = rigs[False].sim, rigs[True].sim
+    assert spread.hold_u == spread_hold_u(2, 5) != plain.hold_u
+    assert np.array_equal(spread.socket_xy, plain.socket_xy) and np.array_equal(spread.q, plain.q)
+    ds = Dataset.create(tmp_path / "ds")
+    results = record_demonstrations(ds, episodes=2, seed=2, paired=True, spread_scenes=True, max_seconds=1.0)
+    assert [float(r.labels[SPREAD_LABEL]) for r in results] == [pytest.approx(spread_hold_u(2, 0), abs=1e-6)] * 2
