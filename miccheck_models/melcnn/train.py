@@ -298,7 +298,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             if len(idx) < 2:  # BatchNorm needs more than one example
                 continue
             if waves is not None:
-                wave, target = augment(mono_float(waves[idx]), y_tr[idx], k, aug_gen)
+                wave, target = augment(waves, y_tr[idx], k, aug_gen, rows=idx)  # gathered as it shifts
                 with torch.no_grad():
                     batch = model.frontend.logmel_of(wave)
             else:

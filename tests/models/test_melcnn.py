@@ -265,6 +265,35 @@ def test_waveform_augmentation_is_seeded_and_mixes_targets():
     assert ((peaks - 500).abs() <= 100).all() and (peaks != 500).any()  # within 10% of the window
 
 
+def test_augmenting_stored_int16_rows_matches_the_batched_path_and_depends_on_the_generator_only():
+    import miccheck_models.melcnn.augment as augment
+    from miccheck_data.features import mono_float
+
+    store = (torch.randn(12, 1, 4000) * 4000).to(torch.int16)
+    rows, y = torch.tensor([3, 0, 7, 7, 11, 5, 2, 9]), torch.tensor([0, 1, 2, 0, 1, 2, 0, 1])
+    aug = augment.WaveAugment(mix_p=0.5, noise_p=0.5)
+    out, target = aug(store, y, 3, torch.Generator().manual_seed(4), rows=rows)
+    draws = {}
+    real = augment._rows_batched
+
+    def batched(*args, **kw):
+        draws.update(kw)
+        return real(*args, **kw)
+
+    augment._rows_cpu, cpu = batched, augment._rows_cpu
+    try:
+        same, same_target = augment.WaveAugment(mix_p=0.5, noise_p=0.5)(store, y, 3, torch.Generator().manual_seed(4),
+                                                                       rows=rows)
+    finally:
+        augment._rows_cpu = cpu
+    assert (draws["lam"] < 1).any() and draws["noisy"].any()  # the case mixes and adds noise
+    assert torch.allclose(out, same, atol=1e-6) and torch.equal(target, same_target)
+    # the store's rows gathered, or the same rows handed over as float: one result
+    again, _ = aug(mono_float(store[rows]), y, 3, torch.Generator().manual_seed(4))
+    assert torch.allclose(out, again, atol=1e-6)
+    assert "_bank" not in aug.to_dict() and aug.to_dict()["noise_seed"] == 0
+
+
 def test_balanced_metrics_and_chance():
     from miccheck_models.metrics import chance_metrics, wilson_interval
 
