@@ -36,7 +36,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from miccheck_data import Dataset
-from miccheck_data.features import LogMelConfig, mono_float
+from miccheck_data.features import LogMelConfig
 from miccheck_data.progress import progress_bar
 from miccheck_data.views import AudioWindows
 from miccheck_data.windowing import WindowSpec
