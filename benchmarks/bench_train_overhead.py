@@ -22,7 +22,11 @@ Mel-CNN data: ``miccheck synth materials --takes-per-class N --seed 0``. Rates: 
 training windows/s (``train_result.json`` / ``metrics.json`` of the trainer). The ratio is trainer /
 model-only per repeat (target >= 0.90), by elapsed time and by this process's CPU time (steadier
 when other processes share the cores; run with ``OMP_WAIT_POLICY=PASSIVE`` then, so that waiting
-threads do not spin and count as work). Writes ``benchmarks/results/train_overhead.json`` (command,
+threads do not spin and count as work). Beside them, from inside each trainer run: ``model_step_share``
+(forward to optimiser step) and, for the Mel-CNN, ``in_model_share`` (that plus the log-Mel of each
+batch: everything the model-only loop does), the share of the trainer's own time spent where the
+model-only loop spends all of its; measured in one loop, it does not move with the machine's speed
+between two runs, which on this VM swings the rates' ratio by +-0.1 from one repeat to the next. Writes ``benchmarks/results/train_overhead.json`` (command,
 seeds, commit, date, machine, load average before/after). Other work on the cores moves both rates:
 read the ratios, and the load average.
 """
@@ -150,6 +154,9 @@ def melcnn_trainer(dataset, out: Path, tc, model_overrides: dict) -> float:
     m = train_melcnn(dataset, out, train_cfg=tc, model_cfg=cfg, progress=True)
     return (m["train_windows_per_s"], m["train_windows_per_s"] * m["train_seconds"] / m["train_cpu_seconds"],
             {"model_step_share": m["model_seconds"] / m["train_seconds"],  # from log-Mel: forward to Adam step
+             # what the model-only loop does (the log-Mel of each batch too): its share of the trainer's own time,
+             # measured in one loop, so free of the drift between two runs that moves the rates' ratio
+             "in_model_share": (m["model_seconds"] + m.get("frontend_seconds", 0.0)) / m["train_seconds"],
              "validation_share": m["validation_seconds"] / m["train_seconds"]})
 
 

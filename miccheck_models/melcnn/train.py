@@ -282,7 +282,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     aug_gen = gen if device.type == "cpu" else torch.Generator(device).manual_seed(tc.seed + start_epoch)
     n = len(x_tr)
     best, saved_at = None, time.perf_counter()  # the best epoch's model while not yet written
-    train_windows, stopped_early, val_s, model_s = 0, False, 0.0, 0.0
+    train_windows, stopped_early, val_s, model_s, front_s = 0, False, 0.0, 0.0, 0.0
     t_train, c_train = time.perf_counter(), time.process_time()
     bar = progress_bar(range(start_epoch, tc.epochs), desc="train melcnn", unit="epoch", disable=not progress)
     for epoch in bar:
@@ -299,8 +299,10 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
                 continue
             if waves is not None:
                 wave, target = augment(waves, y_tr[idx], k, aug_gen, rows=idx)  # gathered as it shifts
+                t_front = time.perf_counter()
                 with torch.no_grad():
                     batch = model.frontend.logmel_of(wave)
+                front_s += time.perf_counter() - t_front
             else:
                 batch, target = x_tr[idx], nn.functional.one_hot(y_tr[idx], k).float()
             t_step = time.perf_counter()
@@ -370,6 +372,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2), "train_cpu_seconds": round(train_cpu_s, 2),
         "validation_seconds": round(val_s, 2),  # of train_seconds: the per-epoch validation
         "model_seconds": round(model_s, 2),  # of train_seconds: forward from log-Mel, loss, backward, Adam step
+        "frontend_seconds": round(front_s, 2),  # of train_seconds: the log-Mel of augmented batches
         "train_windows_per_s": round(train_windows / train_s, 1) if train_s > 0 and train_windows else None})
     (out / "history.json").write_text(json.dumps(history, indent=1))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
