@@ -298,8 +298,9 @@ def _ensembling(r: dict) -> str:
 
 
 def _demos(r: dict) -> str:
-    """Demonstrations: how many (how many succeeded), paired scenes, only successful ones."""
-    flags = [f for f, on in (("paired scenes", r.get("paired_scenes")), ("successes only", r.get("successes_only"))) if on]
+    """Demonstrations: how many (how many succeeded), paired scenes, only successful ones, spread scenes."""
+    flags = [f for f, on in (("paired scenes", r.get("paired_scenes")), ("successes only", r.get("successes_only")),
+                             ("spread scenes", r.get("spread_scenes"))) if on]
     return f"{r['demos']} ({r['demo_successes']})" + (f", {', '.join(flags)}" if flags else "")
 
 
@@ -311,7 +312,7 @@ def _sim_act_section(results: list[dict]) -> str:
     rows = ["## ACT closed loop (simulated material sorting, unplugging)", "",
             "`python benchmarks/bench_sim_act.py --task TASK`: 20 demonstrations (10 per condition), both arms trained "
             "on them with the task's preset (paired scenes: 10 scenes, each under both conditions, "
-            "`miccheck synth --paired-scenes`; successes only: `--successes-only`), recorded rollouts (`miccheck eval act --sim TASK`): "
+            "`miccheck synth --paired-scenes`; successes only: `--successes-only`; spread scenes: `--spread-scenes`, the hidden quantity spread over its range, one scene per tenth), recorded rollouts (`miccheck eval act --sim TASK`): "
             "scene seed 4000 is the validation set the presets' settings were chosen on, 6000 the test set, never used "
             "to choose; k/n with 95% Wilson intervals. Failures are counted apart; for material "
             "sorting, \"slid >= 30 mm pressed\" counts the rollouts that slid the pad on the table as the "
@@ -406,10 +407,11 @@ def _train_overhead_section(results: list[dict]) -> str:
             "in memory (no loader, logging, validation or checkpoints), alternating in one process; ratio = "
             "trainer / model-only, median [min, max] over the repeats, by elapsed time and per CPU second of the "
             "process (steadier when other work shares the cores); and the trainer's own timers: the share of its "
-            "time in the model step (Mel-CNN: from log-Mel features) and in the per-epoch validation. Target: at "
-            "least 0.90.", "",
+            "time in the model step (Mel-CNN: from log-Mel features), in everything the model-only loop does (Mel-CNN: "
+            "the log-Mel of each batch too; one loop, so free of the machine's drift between two runs) and in the "
+            "per-epoch validation. Target: at least 0.90.", "",
             "| result | training | device | model-only | trainer | ratio (wall) | ratio (CPU) | trainer's time in "
-            "model step / validation | command | commit | date | load avg |",
+            "model step / model-only work / validation | command | commit | date | load avg |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for name, f in r["figures"].items():
@@ -417,7 +419,8 @@ def _train_overhead_section(results: list[dict]) -> str:
             extra = (f"; on cached features {f['ratio_features_median']:.3f} [{f['ratio_features_min']:.3f}, "
                      f"{f['ratio_features_max']:.3f}]") if "ratio_features_median" in f else ""
             shares = " / ".join(f"{statistics.median(f[k]):.1%}" if k in f else "-"
-                                for k in ("trainer_model_step_share", "trainer_validation_share"))
+                                for k in ("trainer_model_step_share", "trainer_in_model_share",
+                                          "trainer_validation_share"))
             rows.append(f"| `{r['name']}` | {name} | {r['device']} | {rate('model_only')} | {rate('trainer')} | "
                         f"{f['ratio_median']:.3f} [{f['ratio_min']:.3f}, {f['ratio_max']:.3f}]{extra} | "
                         f"{f['ratio_cpu_median']:.3f} [{f['ratio_cpu_min']:.3f}, {f['ratio_cpu_max']:.3f}] | {shares} | "
