@@ -3,6 +3,8 @@
     python benchmarks/bench_melcnn_paper.py --pooling global [--epochs 2000] [--threads 1]
     python benchmarks/bench_melcnn_paper.py --pooling bands4 [--epochs 2000] [--threads 1]
     python benchmarks/bench_melcnn_paper.py --measure 20        # seconds per epoch only; writes no result
+    python benchmarks/bench_melcnn_paper.py --pooling global --precision bfloat16 --threads 2
+                                                                # the convolutions under bfloat16 autocast
 
 Both arms train with ``--recipe paper`` (2000 epochs, no early stopping, Adam 3e-4, batch 32, plain
 cross-entropy, no augmentation, so each window's log-Mel is computed once and every epoch trains
@@ -16,7 +18,9 @@ for a shorter run), with the learning curve (train loss, validation accuracy per
 epochs/s and the projected time for 2000 epochs, and redraws ``..._curves.png`` with every arm of that
 length. The arms can run at once, one process each (``--threads 1``), and in chunks: ``--resume --epochs N``
 continues each arm's run folder (``runs/bench_melcnn_paper/paper_<pooling>``) to epoch N, and the timing
-sums the chunks (each chunk recomputes the cached features once and refits the baseline).
+sums the chunks (each chunk recomputes the cached features once and refits the baseline). ``--precision
+bfloat16`` trains under bfloat16 autocast (``miccheck train melcnn --precision bfloat16``; CPUs with
+AVX512-BF16 or AMX): its own run folders and result files (``..._bf16``).
 """
 from __future__ import annotations
 
@@ -64,8 +68,8 @@ def train_arm(args, data: Path, pooling: str, epochs: int, out: Path) -> tuple[d
     chunks = json.loads(timing_path.read_text())["chunks"] if args.resume and timing_path.exists() else []
     ckpt = out / "checkpoint.pt"
     start = int(torch.load(ckpt, map_location="cpu", weights_only=False)["epoch"]) if args.resume and ckpt.exists() else 0
-    tc, model_kw = recipe("paper", train={"epochs": epochs, "seed": args.seed, "num_workers": 0},
-                          model={"freq_bands": POOLINGS[pooling]})
+    tc, model_kw = recipe("paper", train={"epochs": epochs, "seed": args.seed, "num_workers": 0,
+                                          "precision": args.precision}, model={"freq_bands": POOLINGS[pooling]})
     load_before, t, cpu = os.getloadavg(), time.perf_counter(), time.process_time()
     m = train_melcnn(data, out, train_cfg=tc, model_cfg=model_config_for(data, **model_kw),
                      resume=args.resume, progress=False)
@@ -94,8 +98,8 @@ def plot(results_dir: Path, name_tag: str) -> Path | None:
     """Train loss and validation accuracy per epoch of every arm written for this length."""
     from matplotlib.figure import Figure
 
-    arms = [(p, json.loads(f.read_text())) for p in POOLINGS
-            if (f := results_dir / f"melcnn_materials_{name_tag}_{p}.json").exists()]
+    arms = [(p + b.replace("_", ", "), json.loads(f.read_text())) for p in POOLINGS for b in ("", "_bf16")
+            if (f := results_dir / f"melcnn_materials_{name_tag}_{p}{b}.json").exists()]
     if not arms:
         return None
     fig = Figure(figsize=(11, 4))
@@ -127,6 +131,8 @@ def main(argv=None) -> int:
     ap.add_argument("--takes-per-class", type=int, default=40)
     ap.add_argument("--duration", type=float, default=4.0, help="seconds per take")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (other jobs share the CPU)")
+    ap.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+                    help="the training forward's precision (miccheck train melcnn --precision)")
     ap.add_argument("--resume", action="store_true", help="continue an arm's run folder from its checkpoint")
     ap.add_argument("--note", help="how the run went, kept in the result file")
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_melcnn_paper")
@@ -144,7 +150,8 @@ def main(argv=None) -> int:
     command = " ".join(["python", "benchmarks/bench_melcnn_paper.py", *(argv if argv is not None else sys.argv[1:])])
     for pooling in args.pooling:
         load_before = os.getloadavg()
-        out = args.work / (f"measure{epochs}_{pooling}" if args.measure else f"paper_{pooling}")
+        bf16 = "_bf16" if args.precision == "bfloat16" else ""
+        out = args.work / (f"measure{epochs}_{pooling}{bf16}" if args.measure else f"paper_{pooling}{bf16}")
         m, history, timing = train_arm(args, data, pooling, epochs, out)
         seconds, per_epoch = timing["wall_seconds"], timing["seconds_per_epoch"]
         print(f"\n== {pooling} pooling, {m['epochs_run']} epochs in {seconds:.0f} s (load average {load_before}): "
@@ -152,7 +159,7 @@ def main(argv=None) -> int:
               f"{per_epoch * PAPER_EPOCHS / 60:.0f} min for {PAPER_EPOCHS} epochs\n" + "\n".join(train_lines(m)), flush=True)
         if args.measure:
             continue
-        res = result(f"melcnn_materials_{tag(m['epochs_run'])}_{pooling}", command, [run_record(m, args.seed, seconds)],
+        res = result(f"melcnn_materials_{tag(m['epochs_run'])}_{pooling}{bf16}", command, [run_record(m, args.seed, seconds)],
                      n_classes, load_before, seconds,
                      dataset=f"simulated materials (synth seed {args.data_seed}, {args.takes_per_class} takes x "
                              f"{n_classes} classes, {args.duration:g} s)",
@@ -162,6 +169,7 @@ def main(argv=None) -> int:
                             "(log-Mel cached once), max-pool 2 after blocks 1-2, dropout 0.2",
                      **({"note": args.note} if args.note else {}),
                      pooling=f"{pooling}: AdaptiveAvgPool2d(({POOLINGS[pooling]}, 1))", timing=timing,
+                     precision=args.precision,
                      learning_curve={k: history[k] for k in ("epoch", "train_loss", "train_accuracy", "val_loss",
                                                              "val_accuracy", "val_balanced_accuracy")})
         args.results.mkdir(parents=True, exist_ok=True)

@@ -16,14 +16,17 @@ def cmd_train_melcnn(args) -> int:
     from .device import resolve_device
     from .melcnn.train import model_config_for, train_melcnn
 
-    resolve_device(args.device)  # a bad --device before any work
+    from .melcnn.train import training_dtype
+
+    training_dtype(args.precision or "float32", resolve_device(args.device))  # a bad --device/--precision first
     # Flags left out (None) take the recipe's value; --no-augment / --no-balance only ever turn off.
     tc, model_overrides = recipe(args.recipe, train=dict(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, split=args.split,
         val_fraction=args.val_fraction, test_fraction=args.test_fraction, group_by=args.group_by,
         hold_out=args.hold_out, label_key=args.label_key, clip=args.clip, num_workers=args.workers,
         train_split=args.train_split, test_split=args.test_split, augment=False if args.no_augment else None,
-        balance=False if args.no_balance else None, patience=args.patience, device=args.device),
+        balance=False if args.no_balance else None, patience=args.patience, device=args.device,
+        precision=args.precision),
         model=dict(freq_bands=args.freq_bands, pool=args.pool, dropout=args.dropout))
     if tc.patience == 0:
         tc.patience = None  # --patience 0: never stop early
@@ -76,7 +79,9 @@ def cmd_eval_act(args) -> int:
     from .act.evaluate import evaluate_act_sim
     from .device import resolve_device
 
-    resolve_device(args.device)  # a bad --device before any work
+    from .melcnn.train import training_dtype
+
+    training_dtype(args.precision or "float32", resolve_device(args.device))  # a bad --device/--precision first
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
                          temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds,
@@ -221,6 +226,10 @@ def register(sub) -> None:
     m.add_argument("--kernel-size", type=positive(int), default=3)
     m.add_argument("--workers", type=non_negative(int), default=2)
     m.add_argument("--device", help=DEVICE_HELP)
+    m.add_argument("--precision", choices=("float32", "bfloat16"),
+                   help="the training forward's precision: bfloat16 autocast (weights, loss and optimiser float32; "
+                        "validation and test float32) where the device has fast bfloat16 (CPUs with AVX512-BF16 or "
+                        "AMX); default float32")
     m.add_argument("--resume", action="store_true")
     m.set_defaults(func=cmd_train_melcnn)
 

@@ -7,8 +7,9 @@ stays the tested default on machines without a GPU. Asking for ``cuda`` without 
 
 On CUDA, training runs its forward pass and loss under ``torch.autocast``: bfloat16 where the card
 supports it (no loss scaling needed), else float16 with a ``GradScaler``. Weights and optimiser state
-stay float32. On the CPU nothing changes: float32 throughout (bfloat16 autocast is slower than float32 on
-CPUs without AMX, such as the 2-core machines these models are tested on).
+stay float32. On the CPU, ACT trains in float32 throughout; the Mel-CNN can train its convolutions under
+bfloat16 autocast where the CPU has fast bfloat16 (``bfloat16_supported``: AVX512-BF16 or AMX), opt-in
+(``miccheck train melcnn --precision bfloat16``).
 """
 from __future__ import annotations
 
@@ -38,6 +39,17 @@ def resolve_device(name: str | torch.device | None = None) -> torch.device:
     elif device.type != "cpu":
         raise MicCheckError(None, "--device", f"unsupported device {str(name)!r} (cpu, cuda or cuda:N)")
     return device
+
+
+def bfloat16_supported(device: torch.device | str = "cpu") -> bool:
+    """Whether ``device`` runs bfloat16 convolutions fast (CPU: oneDNN with AVX512-BF16 or AMX; CUDA: Ampere on)."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    if device.type == "cpu":
+        check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+        return bool(torch.backends.mkldnn.is_available() and check is not None and check())
+    return False
 
 
 def amp_dtype(device: torch.device) -> torch.dtype | None:

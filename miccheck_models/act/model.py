@@ -26,6 +26,7 @@ import torchvision
 from torch import Tensor, nn
 from torchvision.ops import FrozenBatchNorm2d
 
+from ..device import bfloat16_supported
 from .config import ACTConfig
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -279,17 +280,6 @@ class AudioEncoder(nn.Module):
 
 
 INFERENCE_PRECISIONS = ("float32", "bfloat16")
-
-
-def bfloat16_supported(device: torch.device | str = "cpu") -> bool:
-    """Whether ``device`` runs bfloat16 convolutions fast (CPU: oneDNN with AVX512-BF16 or AMX; CUDA: Ampere on)."""
-    device = torch.device(device)
-    if device.type == "cuda":
-        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
-    if device.type == "cpu":
-        check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
-        return bool(torch.backends.mkldnn.is_available() and check is not None and check())
-    return False
 
 
 class ACT(nn.Module):

@@ -41,8 +41,8 @@ from miccheck_data.progress import progress_bar
 from miccheck_data.views import AudioWindows
 from miccheck_data.windowing import WindowSpec
 
+from ..device import bfloat16_supported, resolve_device
 from ..device import describe as describe_device
-from ..device import resolve_device
 from ..metrics import chance_metrics, classification_metrics, plot_confusion, plot_curves, wilson_interval
 from .augment import WaveAugment
 from .config import MelCNNConfig
@@ -72,6 +72,10 @@ class TrainConfig:
     patience: int | None = 20  # stop after this many epochs without a better validation score
     baseline: bool = True  # fit the linear baseline; ship it when the CNN does not beat it on validation
     device: str | None = None  # None: cuda when present, else cpu (``miccheck_models.device``)
+    # "bfloat16": the training forward (log-Mel to logits) under bfloat16 autocast, weights, loss and
+    # optimiser in float32, for devices with fast bfloat16 (``device.bfloat16_supported``); validation and
+    # test stay float32. "float32": float32 throughout (the default).
+    precision: str = "float32"
     # Write checkpoint.pt and the best epoch's cnn/ at most this often (and after the last epoch): a file
     # per epoch costs more than a small set's epoch. An interrupted run resumes from the last write.
     save_every_s: float = 30.0
@@ -208,6 +212,21 @@ def _save_progress(out: Path, model, opt, best, **state) -> None:
     return None
 
 
+def training_dtype(precision: str, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype of ``TrainConfig.precision`` on ``device`` (None: float32); ``MicCheckError`` naming
+    ``--precision`` for an unknown name or bfloat16 on a device without fast bfloat16."""
+    from miccheck_data.errors import MicCheckError
+
+    if precision == "float32":
+        return None
+    if precision != "bfloat16":
+        raise MicCheckError(None, "--precision", f"unknown precision {precision!r} (float32 or bfloat16)")
+    if not bfloat16_supported(device):
+        raise MicCheckError(None, "--precision", f"bfloat16: {device} has no fast bfloat16 (CPUs need AVX512-BF16 or "
+                                                 "AMX, GPUs Ampere or later); use float32")
+    return torch.bfloat16
+
+
 def _empty_side(ds, split, side: str):
     from miccheck_data.errors import DatasetError
 
@@ -222,6 +241,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
     tc = train_cfg or TrainConfig()
     device = resolve_device(tc.device)
     tc = dataclasses.replace(tc, device=str(device))  # train_config.json names the device it ran on
+    amp = training_dtype(tc.precision, device)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(tc.seed)
@@ -273,7 +293,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         best_score, best_epoch, since_best = ckpt.get("best_score", -1.0), ckpt.get("best_epoch", 0), ckpt.get("since_best", 0)
         torch.set_rng_state(ckpt["rng"])
     augment = WaveAugment()
-    (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "device": describe_device(device),
+    (out / "train_config.json").write_text(json.dumps({"train": asdict(tc), "device": describe_device(device, amp),
                                                        "split": split.to_dict(),
                                                        "augment": augment.to_dict() if tc.augment else None,
                                                        "selection": SELECTION, "dataset": str(ds.root)}, indent=1))
@@ -306,7 +326,9 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
             else:
                 batch, target = x_tr[idx], nn.functional.one_hot(y_tr[idx], k).float()
             t_step = time.perf_counter()
-            logits = model.classify_features(model.frontend.norm(batch))
+            with torch.autocast(device.type, dtype=amp or torch.bfloat16, enabled=amp is not None):
+                logits = model.classify_features(model.frontend.norm(batch))
+            logits = logits.float()
             loss = _soft_cross_entropy(logits, target, weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -368,7 +390,7 @@ def train_melcnn(dataset, out: str | Path, *, train_cfg: TrainConfig | None = No
         "chance": chance_metrics(y_tr.cpu().numpy(), y_te.numpy(), names),
         "best_epoch": best_epoch, "epochs": tc.epochs, "epochs_run": last_epoch, "stopped_early": stopped_early,
         "patience": tc.patience, "augment": tc.augment, "balance": tc.balance,
-        "dataset": str(ds.root), "label_key": model_cfg.label_key, "device": describe_device(device),
+        "dataset": str(ds.root), "label_key": model_cfg.label_key, "device": describe_device(device, amp),
         "feature_seconds": round(feature_s, 2), "train_seconds": round(train_s, 2), "train_cpu_seconds": round(train_cpu_s, 2),
         "validation_seconds": round(val_s, 2),  # of train_seconds: the per-epoch validation
         "model_seconds": round(model_s, 2),  # of train_seconds: forward from log-Mel, loss, backward, Adam step

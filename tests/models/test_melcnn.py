@@ -304,3 +304,26 @@ def test_balanced_metrics_and_chance():
     assert c["majority"]["balanced_accuracy"] == pytest.approx(0.5) and c["uniform"]["accuracy"] == 0.5
     lo, hi = wilson_interval(19, 20)
     assert (lo, hi) == pytest.approx((0.7639, 0.9911), abs=1e-3)  # the closed-loop results' 19/20
+
+
+@pytest.mark.skipif(not __import__("miccheck_models.device", fromlist=["x"]).bfloat16_supported("cpu"),
+                    reason="this CPU has no fast bfloat16 (AVX512-BF16 / AMX)")
+def test_bfloat16_training_trains_in_bfloat16_and_keeps_float32_weights(tone_dataset, tmp_path):
+    m = train_melcnn(tone_dataset.root, tmp_path / "run", progress=False,
+                     train_cfg=TrainConfig(epochs=3, num_workers=0, seed=1, precision="bfloat16", baseline=False))
+    assert m["device"]["mixed_precision"] == "bfloat16" and m["epochs_run"] == 3
+    assert json.loads((tmp_path / "run" / "train_config.json").read_text())["train"]["precision"] == "bfloat16"
+    model = MelCNN.from_pretrained(tmp_path / "run")
+    assert all(p.dtype == torch.float32 for p in model.parameters())
+
+
+def test_precision_is_checked_before_any_work(monkeypatch, tmp_path):
+    import miccheck_models.melcnn.train as train
+    from miccheck_data.errors import MicCheckError
+
+    monkeypatch.setattr(train, "bfloat16_supported", lambda device: False)
+    with pytest.raises(MicCheckError, match=r"--precision.*bfloat16: cpu has no fast bfloat16"):
+        train.training_dtype("bfloat16", torch.device("cpu"))
+    with pytest.raises(MicCheckError, match=r"unknown precision 'half'"):
+        train.training_dtype("half", torch.device("cpu"))
+    assert train.training_dtype("float32", torch.device("cpu")) is None
