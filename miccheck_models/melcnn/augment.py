@@ -45,6 +45,7 @@ class WaveAugment:
         dev = x.device  # ``gen`` must be a generator of this device
         if b == 0:
             return torch.zeros(0, 1, n, device=dev), target
+        scale = 1 / 32768 if x.dtype == torch.int16 else 1.0  # exact: a power of two
         if x.shape[-2] != 1:  # several channels: averaged first (a pin mic is mono; a stereo file still works)
             x = (x[rows] if rows is not None else x).to(torch.float32).mean(dim=-2, keepdim=True)
             rows = None
@@ -64,7 +65,6 @@ class WaveAugment:
         bank = self.bank(n, dev) if bool(noisy.any()) else None
         start = (u(b) * (len(bank) - n + 1)).long() if bank is not None else None
         draws = dict(shift=shift, gain=gain, partner=partner, lam=lam, noisy=noisy, snr=snr, start=start)
-        scale = 1 / 32768 if x.dtype == torch.int16 else 1.0  # exact: a power of two
         run = _rows_cpu if dev.type == "cpu" else _rows_batched
         return run(x, rows, scale, bank, **draws), target
 

@@ -292,6 +292,10 @@ def test_augmenting_stored_int16_rows_matches_the_batched_path_and_depends_on_th
     again, _ = aug(mono_float(store[rows]), y, 3, torch.Generator().manual_seed(4))
     assert torch.allclose(out, again, atol=1e-6)
     assert "_bank" not in aug.to_dict() and aug.to_dict()["noise_seed"] == 0
+    # a stereo int16 store: the channels averaged and scaled like mono_float
+    stereo = torch.cat([store, store], dim=1)
+    two, _ = aug(stereo, y, 3, torch.Generator().manual_seed(4), rows=rows)
+    assert torch.allclose(out, two, atol=1e-6)
 
 
 def test_balanced_metrics_and_chance():
