@@ -14,9 +14,7 @@ def cmd_train_melcnn(args) -> int:
     from .melcnn.recipes import recipe
     from .melcnn.report import train_lines
     from .device import resolve_device
-    from .melcnn.train import model_config_for, train_melcnn
-
-    from .melcnn.train import training_dtype
+    from .melcnn.train import model_config_for, train_melcnn, training_dtype
 
     training_dtype(args.precision or "float32", resolve_device(args.device))  # a bad --device/--precision first
     # Flags left out (None) take the recipe's value; --no-augment / --no-balance only ever turn off.
@@ -79,9 +77,7 @@ def cmd_eval_act(args) -> int:
     from .act.evaluate import evaluate_act_sim
     from .device import resolve_device
 
-    from .melcnn.train import training_dtype
-
-    training_dtype(args.precision or "float32", resolve_device(args.device))  # a bad --device/--precision first
+    resolve_device(args.device)  # a bad --device before any work
     s = evaluate_act_sim(args.run, episodes_per_condition=args.episodes, seed=args.seed, out=args.out,
                          save_frames=not args.no_video, n_action_steps=args.n_action_steps,
                          temporal_ensemble=args.temporal_ensemble, max_seconds=args.max_seconds,

@@ -26,13 +26,14 @@ def cmd_synth_task(args) -> int:
 
     rig = task(args.what).rig()
     write = rig.write_demonstrations
+    spread = getattr(args, "spread_scenes", False)  # only tasks with a spread quantity have the flag
     paired = {"paired": True} if args.paired_scenes else {}
-    if getattr(args, "spread_scenes", False):
+    if spread:
         paired["spread_scenes"] = True
     if args.successes_only:
         from .successful_demos import write_successful_demonstrations
 
-        strata = {"stratify": rig.SPREAD_LABEL} if paired.get("spread_scenes") and args.paired_scenes else {}
+        strata = {"stratify": rig.SPREAD_LABEL} if spread and args.paired_scenes else {}
         summary = write_successful_demonstrations(write, args.out, episodes=args.episodes, seed=args.seed,
                                                   image_size=(args.height, args.width),
                                                   conditions=len(rig.CONDITIONS), **paired, **strata)
@@ -41,7 +42,7 @@ def cmd_synth_task(args) -> int:
         summary = write(args.out, episodes=args.episodes, seed=args.seed, image_size=(args.height, args.width), **paired)
         kept = ""
     pairs = (" (each scene once per condition)" if args.paired_scenes else "") + \
-        (f" ({task(args.what).spread} spread over its range)" if getattr(args, "spread_scenes", False) else "")
+        (f" ({task(args.what).spread} spread over its range)" if spread else "")
     print(f"wrote {args.episodes} {args.what} demonstrations{pairs}{kept} to {args.out}: {summary}")
     return 0
 

@@ -51,11 +51,11 @@ def _kept_scenes(episodes: list[dict], per_condition: int, paired: bool, stratif
     for i, e in enumerate(sorted(episodes, key=lambda e: e["episode_id"])):
         scene = (e.get("labels") or {}).get("scene")
         scenes.setdefault(str(scene if scene is not None else (i // len(conditions) if paired else i)), []).append(e)
-    kept, count = [], {c: 0 for c in conditions}
     if stratify and paired:
         whole = [[e for e in g if e.get("success")] for g in scenes.values()]
         whole = [g for g in whole if len(g) == len(conditions)]
         return [e for g in _stratified(whole, per_condition, stratify) for e in g]
+    kept, count = [], {c: 0 for c in conditions}
     for group in scenes.values():
         ok = [e for e in group if e.get("success")]
         if paired:
